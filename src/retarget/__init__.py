@@ -1,0 +1,9 @@
+"""retarget: live body motion from one colour camera to a MuJoCo avatar as MPEG-4 BAP/FAP."""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from retarget.exceptions import RetargetError
+
+__all__ = ["RetargetError", "__version__"]

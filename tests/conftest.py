@@ -1,0 +1,30 @@
+"""Shared fixtures: the real data in ../shared/data (skipped with a reason when absent)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SHARED_DATA = Path(os.environ.get("RETARGET_SHARED_DATA", REPO_ROOT.parent / "shared" / "data"))
+SHARED_REFERENCE = SHARED_DATA.parent / "reference" / "mpeg4"
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """The ../shared/data folder; the test is skipped when it is not there."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"real test data not found at {SHARED_DATA} (a fresh clone has no ../shared)")
+    return SHARED_DATA
+
+
+@pytest.fixture(scope="session")
+def mpeg4_reference() -> Path:
+    """The ../shared/reference/mpeg4 folder with the FAP/BAP tables and NOTES.md."""
+    if not SHARED_REFERENCE.is_dir():
+        pytest.skip(f"MPEG-4 reference tables not found at {SHARED_REFERENCE}")
+    return SHARED_REFERENCE
