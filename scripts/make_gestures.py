@@ -1,0 +1,85 @@
+"""Regenerate the gestures shipped in src/retarget/gestures/ from the keyframes below.
+
+Each gesture is designed on our avatar: keyframes [deg] for a few joints at times [s], eased with a
+smooth (cosine) interpolation, starting and ending at the rest pose, written as a standard BAP 3.2
+file at 25 fps (and a FAP 2.1 file for the face where the gesture has one).
+
+    .venv/bin/python scripts/make_gestures.py
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from retarget.avatar import load_avatar
+from retarget.fba import write_bap, write_fap
+from retarget.fba.conversion import poses_to_animations
+
+FPS = 25.0
+OUT = Path(__file__).resolve().parents[1] / "src" / "retarget" / "gestures"
+
+# (time [s], {joint: angle [deg] or FAP-joint displacement [FAPU]}) ; unnamed joints stay at rest.
+GREETING = [
+    (0.0, {}),
+    (0.6, {"r_shoulder_flexion": 35, "r_shoulder_abduct": -70, "r_elbow_flexion": 110,
+           "r_shoulder_twisting": 30, "r_wrist_pivot": 0, "skullbase_tilt": 6,
+           "raise_l_cornerlip": 180, "raise_r_cornerlip": 180}),
+    (0.9, {"r_shoulder_flexion": 35, "r_shoulder_abduct": -75, "r_elbow_flexion": 95,
+           "r_shoulder_twisting": 45, "skullbase_tilt": -4, "raise_l_cornerlip": 220,
+           "raise_r_cornerlip": 220}),
+    (1.2, {"r_shoulder_flexion": 35, "r_shoulder_abduct": -70, "r_elbow_flexion": 115,
+           "r_shoulder_twisting": 15, "skullbase_tilt": 4, "raise_l_cornerlip": 220,
+           "raise_r_cornerlip": 220}),
+    (1.5, {"r_shoulder_flexion": 35, "r_shoulder_abduct": -75, "r_elbow_flexion": 95,
+           "r_shoulder_twisting": 45, "raise_l_cornerlip": 220, "raise_r_cornerlip": 220}),
+    (1.8, {"r_shoulder_flexion": 35, "r_shoulder_abduct": -70, "r_elbow_flexion": 115,
+           "r_shoulder_twisting": 15, "raise_l_cornerlip": 200, "raise_r_cornerlip": 200}),
+    (2.6, {}),
+]  # fmt: skip
+
+
+def render_keyframes(keys: list[tuple[float, dict[str, float]]]) -> np.ndarray:
+    """Poses (n, nq) sampled at FPS with cosine easing between keyframes."""
+    avatar = load_avatar()
+    rest = avatar.rest_qpos
+    key_q = []
+    for _, values in keys:
+        q = rest.copy()
+        for name, value in values.items():
+            joint = avatar.joint(name)
+            if joint.kind == "hinge":
+                q[joint.qpos_index] = np.radians(value)
+            else:  # face slide joints: value in the FAPU of the joint's FAP
+                from retarget.fba.tables import FAPS
+
+                q[joint.qpos_index] = value * avatar.fapu.unit(FAPS[joint.fap - 1].units)
+        key_q.append(q)
+    times = np.array([t for t, _ in keys])
+    t = np.arange(0.0, times[-1] + 1e-9, 1.0 / FPS)
+    poses = np.empty((len(t), len(rest)))
+    for k, tk in enumerate(t):
+        i = min(np.searchsorted(times, tk, side="right") - 1, len(times) - 2)
+        u = (tk - times[i]) / (times[i + 1] - times[i])
+        w = 0.5 - 0.5 * np.cos(np.pi * np.clip(u, 0.0, 1.0))
+        poses[k] = (1 - w) * key_q[i] + w * key_q[i + 1]
+    lo, hi = avatar.lower_upper()
+    if np.any(poses < lo - 1e-9) or np.any(poses > hi + 1e-9):
+        raise SystemExit("a gesture keyframe leaves the joint limits")
+    return poses
+
+
+def main() -> None:
+    """Write every gesture."""
+    avatar = load_avatar()
+    OUT.mkdir(parents=True, exist_ok=True)
+    for name, keys in {"greeting": GREETING}.items():
+        poses = render_keyframes(keys)
+        bap, fap = poses_to_animations(avatar, poses, fps=FPS, name=name)
+        print(write_bap(bap, OUT / f"{name}.bap", version="3.2"))
+        print(write_fap(fap, OUT / f"{name}.fap"))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,541 @@
+"""Build the avatar's MJCF from its design data (``avatar_model/avatar.toml``).
+
+The skeleton's segment lengths are fractions of body height (Winter 2009, see ``avatar.toml``), so
+``build_avatar_xml(height_m=1.60)`` gives the same avatar at another height. The shipped
+``avatar_model/avatar.xml`` is this module's output for the default height; regenerate it with
+``python -m retarget.avatar_builder`` after editing ``avatar.toml``.
+
+World frame: x = the avatar's left, y = backwards, z = up (the avatar faces -y). Every body frame is
+aligned with the world at rest, so joint axes are given in world coordinates.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+from xml.sax.saxutils import quoteattr
+
+from retarget.exceptions import AvatarError
+from retarget.resources import avatar_model_dir, load_toml
+
+#: Collision classes (MuJoCo contype/conaffinity bits): arm geoms collide with body geoms only.
+ARM_COLLISION = 'contype="2" conaffinity="1"'
+BODY_COLLISION = 'contype="1" conaffinity="2"'
+NO_COLLISION = 'contype="0" conaffinity="0"'
+
+
+def _fmt(*values: float) -> str:
+    return " ".join(f"{v:.6g}" if abs(v) > 1e-12 else "0" for v in values)
+
+
+@dataclass(frozen=True)
+class _Landmarks:
+    """World positions [m] of the skeleton's joint centres at rest, for one body height."""
+
+    H: float
+    p: dict[str, float]
+
+    def f(self, key: str) -> float:
+        """Length [m] of a proportion given as a fraction of body height."""
+        return self.H * self.p[key]
+
+
+class _Xml:
+    """A tiny indenting XML writer (the MJCF is simple enough not to need a DOM)."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+        self.depth = 0
+
+    def open(self, tag: str, attrs: str = "") -> None:
+        self.lines.append("  " * self.depth + f"<{tag}{' ' + attrs if attrs else ''}>")
+        self.depth += 1
+
+    def close(self, tag: str) -> None:
+        self.depth -= 1
+        self.lines.append("  " * self.depth + f"</{tag}>")
+
+    def leaf(self, tag: str, attrs: str) -> None:
+        self.lines.append("  " * self.depth + f"<{tag} {attrs}/>")
+
+    def comment(self, text: str) -> None:
+        self.lines.append("  " * self.depth + f"<!-- {text} -->")
+
+    def text(self) -> str:
+        return "\n".join(self.lines) + "\n"
+
+
+class _BodyWriter:
+    """Writes nested bodies given absolute rest positions, adding the joints from the design."""
+
+    def __init__(self, xml: _Xml, joints_by_body: dict[str, list[dict[str, Any]]], fapu: dict):
+        self.xml = xml
+        self.joints_by_body = joints_by_body
+        self.fapu = fapu
+        self.stack: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)]
+        self.joint_order: list[dict[str, Any]] = []  # MJCF order = the order of qpos
+
+    def open(self, name: str, pos_world: tuple[float, float, float]) -> None:
+        parent = self.stack[-1]
+        rel = tuple(a - b for a, b in zip(pos_world, parent))
+        self.xml.open("body", f'name="{name}" pos="{_fmt(*rel)}"')
+        self.stack.append(pos_world)
+        for joint in self.joints_by_body.pop(name, []):
+            self._joint(joint)
+
+    def close(self) -> None:
+        self.stack.pop()
+        self.xml.close("body")
+
+    def geom(self, attrs: str) -> None:
+        self.xml.leaf("geom", attrs)
+
+    def site(self, name: str, pos_world: tuple[float, float, float], size: float = 0.005) -> None:
+        rel = tuple(a - b for a, b in zip(pos_world, self.stack[-1]))
+        self.xml.leaf("site", f'name="{name}" pos="{_fmt(*rel)}" size="{size:.4g}" group="4"')
+
+    def _joint(self, joint: dict[str, Any]) -> None:
+        self.joint_order.append(joint)
+        axis = _fmt(*joint["axis"])
+        name = joint["name"]
+        if joint["kind"] == "hinge":
+            lo, hi = joint["range_deg"]
+            rng = _fmt(lo, hi)
+            self.xml.leaf(
+                "joint", f'name="{name}" type="hinge" axis="{axis}" range="{rng}" limited="true"'
+            )
+        elif joint["kind"] == "slide":
+            unit = self.fapu[_fap_unit_of(joint["fap"])]
+            lo, hi = (v * unit / 1024.0 for v in joint["range_fapu"])
+            self.xml.leaf(
+                "joint",
+                f'name="{name}" type="slide" axis="{axis}" range="{_fmt(lo, hi)}" limited="true"',
+            )
+        else:
+            raise AvatarError(
+                f"joint {name!r} in avatar.toml has kind {joint['kind']!r}; "
+                "expected 'hinge' or 'slide'"
+            )
+
+
+# FAP units of the face rig's slide joints (from the MPEG-4 FAP table).
+_FAP_UNITS = {
+    4: "MNS", 5: "MNS", 6: "MW", 7: "MW", 12: "MNS", 13: "MNS", 19: "IRISD", 20: "IRISD",
+    31: "ENS", 32: "ENS", 33: "ENS", 34: "ENS", 35: "ENS", 36: "ENS",
+    51: "MNS", 52: "MNS", 53: "MW", 54: "MW", 59: "MNS", 60: "MNS",
+}  # fmt: skip
+
+
+def _fap_unit_of(fap_id: int) -> str:
+    try:
+        return _FAP_UNITS[fap_id]
+    except KeyError as err:
+        raise AvatarError(
+            f"slide joint carries FAP {fap_id}, which the avatar builder has no unit for; "
+            f"slide FAPs it knows: {sorted(_FAP_UNITS)}"
+        ) from err
+
+
+def _face_geometry(H: float) -> dict[str, float]:
+    """Neutral-face measures [m]; they define the FAPU (see :mod:`retarget.fba.fapu`)."""
+    s = H / 1.75  # the face was designed at 1.75 m and scales with height
+    return {
+        "IRISD": 0.011 * s,  # iris diameter = distance between the eyelids at rest
+        "ES": 0.063 * s,  # eye separation (pupil to pupil)
+        "ENS": 0.045 * s,  # eye to nose-tip separation (vertical)
+        "MNS": 0.023 * s,  # mouth to nose separation
+        "MW": 0.050 * s,  # mouth width (corner to corner)
+    }
+
+
+def build_avatar_xml(height_m: float | None = None) -> str:
+    """Return the avatar's MJCF text.
+
+    Args:
+        height_m: body height [m]; ``None`` takes ``[body] height_m`` of ``avatar.toml``.
+
+    Raises:
+        AvatarError: the design data is inconsistent or the height is implausible.
+    """
+    design = load_toml(avatar_model_dir() / "avatar.toml")
+    H = float(height_m if height_m is not None else design["body"]["height_m"])
+    if not 1.0 <= H <= 2.5:
+        raise AvatarError(f"avatar height must be within [1.0, 2.5] m; got {H} m")
+    lm = _Landmarks(H, design["proportions"])
+    joints_by_body: dict[str, list[dict[str, Any]]] = {}
+    for joint in design["joint"]:
+        joints_by_body.setdefault(joint["body"], []).append(joint)
+    face = _face_geometry(H)
+    xml = _Xml()
+    xml.lines.append(f"<!-- Generated by retarget.avatar_builder for a height of {H:.3f} m. -->")
+    xml.lines.append("<!-- Do not edit: change avatar.toml and run python -m retarget.avatar_builder -->")
+    xml.open("mujoco", 'model="retarget_avatar"')
+    xml.leaf("compiler", 'angle="degree" autolimits="true"')
+    xml.leaf("option", 'gravity="0 0 0" integrator="implicitfast"')
+    _visual(xml, design)
+    _assets(xml, design)
+    xml.open("default")
+    xml.leaf("geom", f'{NO_COLLISION} density="1000"')
+    xml.leaf("joint", 'damping="1" armature="0.01"')
+    xml.close("default")
+    xml.open("worldbody")
+    _world(xml, design, lm)
+    writer = _BodyWriter(xml, joints_by_body, face)
+    _skeleton(writer, lm, face)
+    xml.close("worldbody")
+    if joints_by_body:
+        raise AvatarError(
+            f"avatar.toml names bodies the builder does not make: {sorted(joints_by_body)}"
+        )
+    _keyframes(xml, design, writer.joint_order)
+    xml.close("mujoco")
+    return xml.text()
+
+
+def _visual(xml: _Xml, design: dict[str, Any]) -> None:
+    render = design["render"]
+    xml.open("visual")
+    xml.leaf(
+        "global",
+        f'offwidth="{render["offwidth"]}" offheight="{render["offheight"]}" fovy="45"',
+    )
+    xml.leaf("quality", f'shadowsize="{render["shadowsize"]}" offsamples="{render["offsamples"]}"')
+    xml.leaf("headlight", 'ambient="0.35 0.35 0.35" diffuse="0.45 0.45 0.45" specular="0 0 0"')
+    xml.leaf("map", 'znear="0.01" zfar="20"')
+    xml.close("visual")
+
+
+def _assets(xml: _Xml, design: dict[str, Any]) -> None:
+    looks = design["looks"]
+    xml.open("asset")
+    xml.leaf(
+        "texture",
+        f'name="backdrop" type="2d" builtin="flat" rgb1="{_fmt(*looks["background"][:3])}" '
+        'width="16" height="16"',
+    )
+    xml.leaf("material", 'name="backdrop" texture="backdrop" specular="0" shininess="0"')
+    for name in ("skin", "shirt", "trousers", "hair", "lips", "eye_white", "iris", "brow"):
+        spec = "0.25" if name in ("skin", "lips") else "0.1"
+        xml.leaf(
+            "material",
+            f'name="{name}" rgba="{_fmt(*looks[name])}" specular="{spec}" shininess="0.2" '
+            'reflectance="0"',
+        )
+    xml.leaf("material", 'name="pupil" rgba="0.02 0.02 0.02 1" specular="0.5"')
+    xml.leaf("material", 'name="mouth" rgba="0.25 0.05 0.06 1" specular="0"')
+    xml.close("asset")
+
+
+def _world(xml: _Xml, design: dict[str, Any], lm: _Landmarks) -> None:
+    H = lm.H
+    xml.leaf(
+        "light",
+        f'name="key" pos="{_fmt(-1.0, -2.5, H + 0.8)}" dir="{_fmt(0.35, 0.85, -0.4)}" '
+        'diffuse="0.6 0.6 0.6" castshadow="false"',
+    )
+    xml.leaf(
+        "light",
+        f'name="fill" pos="{_fmt(1.5, -2.0, H)}" dir="{_fmt(-0.5, 0.8, -0.2)}" '
+        'diffuse="0.3 0.3 0.3" castshadow="false"',
+    )
+    xml.leaf(
+        "geom",
+        f'name="backdrop" type="plane" size="4 4 0.1" pos="{_fmt(0, 1.0, 1.5)}" '
+        'euler="90 0 0" material="backdrop" group="1"',
+    )
+    front = design["camera"]["front"]
+    xml.leaf(
+        "camera",
+        f'name="front" pos="{_fmt(0, -front["distance_m"], front["height_m"] * H / 1.75)}" '
+        f'xyaxes="1 0 0 0 0 1" fovy="{front["fovy_deg"]}"',
+    )
+    op = design["camera"]["operator"]
+    tilt = math.radians(op["tilt_down_deg"])
+    xml.comment(
+        f"the paper's operator camera: {op['above_head_m']} m above the head, "
+        f"looking down {op['tilt_down_deg']} deg"
+    )
+    xml.leaf(
+        "camera",
+        f'name="operator" pos="{_fmt(0, -op["distance_m"], H + op["above_head_m"])}" '
+        f'xyaxes="1 0 0 0 {_fmt(math.sin(tilt), math.cos(tilt))}" fovy="{op["fovy_deg"]}"',
+    )
+
+
+def _skeleton(w: _BodyWriter, lm: _Landmarks, face: dict[str, float]) -> None:
+    H, f = lm.H, lm.f
+    hip_z, sh_z = f("hip"), f("shoulder")
+    w.open("sacrum", (0.0, 0.0, hip_z))
+    w.geom(
+        f'name="pelvis" type="ellipsoid" size="{_fmt(f("hip_width") * 0.5, 0.062 * H, 0.06 * H)}" '
+        f'pos="{_fmt(0, 0.005 * H, 0.02 * H)}" material="trousers" {BODY_COLLISION}'
+    )
+    w.open("l3", (0.0, 0.0, 0.58 * H))
+    w.geom(
+        f'name="abdomen" type="ellipsoid" size="{_fmt(0.085 * H, 0.057 * H, 0.1 * H)}" '
+        f'pos="{_fmt(0, 0.003 * H, 0.04 * H)}" material="shirt" {BODY_COLLISION}'
+    )
+    w.open("t6", (0.0, 0.0, 0.69 * H))
+    w.geom(
+        f'name="chest" type="ellipsoid" size="'
+        f'{_fmt(f("chest_width") * 0.53, f("chest_depth") / 2, 0.11 * H)}" '
+        f'pos="{_fmt(0, 0.004 * H, 0.045 * H)}" material="shirt" {BODY_COLLISION}'
+    )
+    half_sh = f("shoulder_width") / 2 - f("shoulder_inset")
+    w.geom(
+        f'name="shoulders" type="capsule" size="{_fmt(0.032 * H)}" '
+        f'fromto="{_fmt(-half_sh + 0.02 * H, 0.006 * H, sh_z - 0.69 * H - 0.005 * H, half_sh - 0.02 * H, 0.006 * H, sh_z - 0.69 * H - 0.005 * H)}" '  # noqa: E501
+        'material="shirt"'
+    )
+    _head(w, lm, face)
+    for side, sign in (("r", -1.0), ("l", 1.0)):
+        _arm(w, lm, side, sign)
+    w.close()  # t6
+    w.close()  # l3
+    w.close()  # sacrum
+
+
+@dataclass(frozen=True)
+class _Ellipsoid:
+    """An ellipsoid in world coordinates at rest [m]."""
+
+    centre: tuple[float, float, float]
+    size: tuple[float, float, float]
+
+    def front_y(self, x: float, z: float) -> float | None:
+        """World y of the surface facing the viewer (-y) at (x, z), or None off the ellipsoid."""
+        (cx, cy, cz), (ax, ay, az) = self.centre, self.size
+        r = ((x - cx) / ax) ** 2 + ((z - cz) / az) ** 2
+        return None if r >= 1.0 else cy - ay * math.sqrt(1.0 - r)
+
+
+def _face_front(shapes: list[_Ellipsoid], x: float, z: float) -> float:
+    """The front surface of the head (the union of its ellipsoids) at (x, z) [m]."""
+    ys = [y for y in (e.front_y(x, z) for e in shapes) if y is not None]
+    if not ys:
+        raise AvatarError(f"face feature at x={x:.3f} z={z:.3f} m lies off the head")
+    return min(ys)
+
+
+def _head(w: _BodyWriter, lm: _Landmarks, face: dict[str, float]) -> None:
+    H, f = lm.H, lm.f
+    s = H / 1.75  # the face was designed at 1.75 m and scales with height
+    neck_z, skull_z, y0 = 0.845 * H, 0.885 * H, 0.004 * H
+    w.open("c4", (0.0, y0, neck_z))
+    w.geom(
+        f'name="neck" type="capsule" size="{_fmt(f("neck_radius"))}" '
+        f'fromto="{_fmt(0, 0, -0.03 * H, 0, 0, 0.04 * H)}" material="skin" {BODY_COLLISION}'
+    )
+    w.open("skull", (0.0, y0, skull_z))
+    eye_z = f("eye")
+    nose_bottom = eye_z - face["ENS"]
+    mouth_z = nose_bottom - face["MNS"]
+    hx, hy = f("head_width") / 2, f("head_depth") / 2
+    cranium = _Ellipsoid((0.0, y0, eye_z + 0.012 * s), (hx, hy, 0.112 * s))
+    lower_face = _Ellipsoid((0.0, y0 - 0.018 * s, mouth_z + 0.012 * s), (0.86 * hx, 0.078 * s, 0.062 * s))
+    shapes = [cranium, lower_face]
+    for name, e in (("head", cranium), ("lower_face", lower_face)):
+        w.geom(
+            f'name="{name}" type="ellipsoid" size="{_fmt(*e.size)}" '
+            f'pos="{_fmt(*(a - b for a, b in zip(e.centre, (0.0, y0, skull_z))))}" material="skin" '
+            f"{BODY_COLLISION}"
+        )
+    w.geom(
+        f'name="hair" type="ellipsoid" size="{_fmt(hx * 1.06, hy * 1.0, 0.09 * s)}" '
+        f'pos="{_fmt(0, 0.016 * s, cranium.centre[2] + 0.036 * s - skull_z)}" material="hair"'
+    )
+    for sign in (-1.0, 1.0):
+        w.geom(
+            f'type="ellipsoid" size="{_fmt(0.008 * s, 0.016 * s, 0.026 * s)}" '
+            f'pos="{_fmt(sign * hx * 0.97, 0.006 * s, eye_z - 0.018 * s - skull_z)}" material="skin"'
+        )
+    nose_top_y = _face_front(shapes, 0.0, eye_z - 0.012 * s)
+    nose_tip_y = _face_front(shapes, 0.0, nose_bottom) - 0.017 * s
+    w.geom(
+        f'name="nose" type="capsule" size="{_fmt(0.0065 * s)}" '
+        f'fromto="{_fmt(0, nose_top_y + 0.006 * s - y0, eye_z - 0.01 * s - skull_z, 0, nose_tip_y - y0, nose_bottom + 0.0065 * s - skull_z)}" '  # noqa: E501
+        'material="skin"'
+    )
+    mouth_front = _face_front(shapes, 0.0, mouth_z)
+    w.geom(
+        f'name="mouth_cavity" type="ellipsoid" size="{_fmt(face["MW"] * 0.4, 0.004 * s, 0.0055 * s)}" '
+        f'pos="{_fmt(0, mouth_front + 0.0025 * s - y0, mouth_z - skull_z)}" material="mouth"'
+    )
+    # FAPU landmarks on the neutral face (used by retarget.fba to compute the FAP units).
+    iris_r = face["IRISD"] / 2
+    eye_r = 0.0125 * s
+    for side, sign in (("r", -1.0), ("l", 1.0)):
+        ex = sign * face["ES"] / 2
+        eye_front = _face_front(shapes, ex, eye_z) + 0.45 * eye_r  # eyeball set into the face
+        w.site(f"{side}_pupil", (ex, eye_front - eye_r, eye_z))
+        w.site(f"{side}_iris_top", (ex, eye_front - eye_r, eye_z + iris_r))
+        w.site(f"{side}_iris_bottom", (ex, eye_front - eye_r, eye_z - iris_r))
+        corner_x = sign * face["MW"] / 2
+        w.site(f"{side}_cornerlip_neutral", (corner_x, _face_front(shapes, corner_x, mouth_z), mouth_z))
+    w.site("nose_bottom", (0.0, nose_tip_y, nose_bottom))
+    w.site("mouth_centre", (0.0, mouth_front, mouth_z))
+    _eyes(w, face, shapes, eye_z, eye_r)
+    _mouth(w, lm, face, shapes, mouth_z)
+    w.close()  # skull
+    w.close()  # c4
+
+
+def _eyes(
+    w: _BodyWriter, face: dict[str, float], shapes: list[_Ellipsoid], eye_z: float, eye_r: float
+) -> None:
+    s = eye_r / 0.0125
+    iris_r = face["IRISD"] / 2
+    for side, sign in (("r", -1.0), ("l", 1.0)):
+        ex = sign * face["ES"] / 2
+        ey = _face_front(shapes, ex, eye_z) + 0.45 * eye_r
+        w.open(f"{side}_eyeball", (ex, ey, eye_z))
+        w.geom(f'type="sphere" size="{_fmt(eye_r)}" material="eye_white"')
+        w.geom(
+            f'type="ellipsoid" size="{_fmt(iris_r, 0.25 * eye_r, iris_r)}" '
+            f'pos="{_fmt(0, -0.82 * eye_r, 0)}" material="iris"'
+        )
+        w.geom(
+            f'type="ellipsoid" size="{_fmt(iris_r * 0.42, 0.26 * eye_r, iris_r * 0.42)}" '
+            f'pos="{_fmt(0, -0.86 * eye_r, 0)}" material="pupil"'
+        )
+        w.close()
+        # Upper eyelid: a skin shutter in front of the eyeball; sliding down one IRISD closes it.
+        lid_half = iris_r + 0.0012 * s
+        w.open(f"{side}_upper_eyelid", (ex, ey - 0.62 * eye_r, eye_z + iris_r + lid_half - 0.002 * s))
+        w.geom(
+            f'type="ellipsoid" size="{_fmt(0.95 * eye_r, 0.55 * eye_r, lid_half)}" material="skin"'
+        )
+        w.close()
+        brow_z = eye_z + 0.021 * s
+        for part, offset in (("inner", 0.45), ("outer", 1.3)):
+            bx = sign * (abs(ex) + (offset - 0.9) * 0.022 * s)
+            w.open(f"{side}_{part}_eyebrow", (bx, _face_front(shapes, bx, brow_z) - 0.001 * s, brow_z))
+            w.geom(
+                f'type="capsule" size="{_fmt(0.0022 * s)}" '
+                f'fromto="{_fmt(-0.0085 * s, 0, 0, 0.0085 * s, 0, 0)}" material="brow"'
+            )
+            w.close()
+
+
+def _mouth(
+    w: _BodyWriter, lm: _Landmarks, face: dict[str, float], shapes: list[_Ellipsoid], mouth_z: float
+) -> None:
+    s = lm.H / 1.75
+    lip_r = 0.0028 * s
+    half_mw = face["MW"] / 2
+    front = _face_front(shapes, 0.0, mouth_z)
+    w.open("upper_lip", (0.0, front + 0.0005 * s, mouth_z + lip_r))
+    w.geom(
+        f'type="capsule" size="{_fmt(lip_r)}" '
+        f'fromto="{_fmt(-half_mw * 0.78, 0.004 * s, 0, half_mw * 0.78, 0.004 * s, 0)}" material="lips"'
+    )
+    w.close()
+    # Jaw: hinged near the ear; the chin's displacement is FAP 3 (open_jaw) [MNS].
+    chin_z = lm.f("chin")
+    hinge = (0.0, front + 0.08 * s, mouth_z + 0.03 * s)
+    w.open("jaw", hinge)
+    chin_centre = (0.0, front + 0.036 * s, chin_z + 0.024 * s)
+    w.geom(
+        f'name="chin" type="ellipsoid" size="{_fmt(0.036 * s, 0.04 * s, 0.027 * s)}" '
+        f'pos="{_fmt(*(a - b for a, b in zip(chin_centre, hinge)))}" material="skin"'
+    )
+    w.site("chin_tip", (0.0, chin_centre[1] - 0.037 * s, chin_z + 0.012 * s))
+    w.open("lower_lip", (0.0, front + 0.001 * s, mouth_z - lip_r * 1.1))
+    w.geom(
+        f'type="capsule" size="{_fmt(lip_r * 1.1)}" '
+        f'fromto="{_fmt(-half_mw * 0.72, 0.004 * s, 0, half_mw * 0.72, 0.004 * s, 0)}" material="lips"'
+    )
+    w.close()
+    w.close()  # jaw
+    for side, sign in (("r", -1.0), ("l", 1.0)):
+        cx = sign * half_mw
+        w.open(f"{side}_cornerlip", (cx, _face_front(shapes, cx, mouth_z) + 0.002 * s, mouth_z))
+        w.geom(f'type="sphere" size="{_fmt(lip_r * 0.95)}" material="lips"')
+        w.close()
+
+
+def _arm(w: _BodyWriter, lm: _Landmarks, side: str, sign: float) -> None:
+    H, f = lm.H, lm.f
+    sh_z = f("shoulder")
+    sh_x = sign * (f("shoulder_width") / 2 - f("shoulder_inset"))
+    sh_x = sign * (f("shoulder_width") / 2 - f("shoulder_inset"))
+    clav = (sign * 0.015 * H, -0.012 * H, sh_z + 0.004 * H)
+    w.open(f"{side}_clavicle", clav)
+    w.geom(
+        f'name="{side}_clavicle" type="capsule" size="{_fmt(0.012 * H)}" '
+        f'fromto="{_fmt(0, 0, 0, sh_x - clav[0], 0.016 * H, -0.004 * H)}" material="shirt"'
+    )
+    w.open(f"{side}_upperarm", (sh_x, 0.004 * H, sh_z))
+    elbow_z = sh_z - f("upper_arm")
+    w.geom(
+        f'name="{side}_upperarm" type="capsule" size="{_fmt(f("arm_radius"))}" '
+        f'fromto="{_fmt(0, 0, -0.01 * H, 0, 0, elbow_z - sh_z + 0.02 * H)}" material="shirt" '
+        f"{ARM_COLLISION}"
+    )
+    w.open(f"{side}_forearm", (sh_x, 0.004 * H, elbow_z))
+    wrist_z = elbow_z - f("forearm")
+    w.geom(
+        f'name="{side}_forearm" type="capsule" size="{_fmt(f("forearm_radius"))}" '
+        f'fromto="{_fmt(0, 0, 0, 0, 0, wrist_z - elbow_z + 0.006 * H)}" material="skin" '
+        f"{ARM_COLLISION}"
+    )
+    w.open(f"{side}_hand", (sh_x, 0.004 * H, wrist_z))
+    hand = f("hand")
+    palm = 0.47 * hand
+    w.geom(
+        f'name="{side}_palm" type="box" size="{_fmt(0.0075 * H, 0.024 * H, palm / 2)}" '
+        f'pos="{_fmt(0, 0, -palm / 2)}" material="skin" {ARM_COLLISION}'
+    )
+    w.geom(
+        f'name="{side}_fingers" type="box" size="{_fmt(0.0065 * H, 0.022 * H, (hand - palm) / 2)}" '
+        f'pos="{_fmt(0, 0.001 * H, -palm - (hand - palm) / 2 + 0.004 * H)}" '
+        f'euler="{_fmt(0, sign * -12, 0)}" material="skin" {ARM_COLLISION}'
+    )
+    w.geom(
+        f'name="{side}_thumb" type="capsule" size="{_fmt(0.0055 * H)}" '
+        f'fromto="{_fmt(-sign * 0.004 * H, -0.02 * H, -0.2 * palm, -sign * 0.011 * H, -0.03 * H, -0.85 * palm)}" '  # noqa: E501
+        'material="skin"'
+    )
+    w.site(f"{side}_hand", (sh_x - sign * 0.0, 0.004 * H, wrist_z - palm / 2), size=0.01)
+    w.close()  # hand
+    w.close()  # forearm
+    w.close()  # upperarm
+    w.close()  # clavicle
+
+
+def _keyframes(xml: _Xml, design: dict[str, Any], joint_order: list[dict[str, Any]]) -> None:
+    names = [j["name"] for j in joint_order]
+    by_name = {j["name"]: j for j in joint_order}
+    xml.open("keyframe")
+    xml.leaf("key", f'name="rest" qpos="{_fmt(*([0.0] * len(names)))}"')
+    for key, values in design.get("keyframe", {}).items():
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise AvatarError(
+                f"keyframe {key!r} in avatar.toml names unknown joints {unknown}; joints: {names}"
+            )
+        qpos = []
+        for name in names:
+            v = float(values.get(name, 0.0))
+            qpos.append(math.radians(v) if by_name[name]["kind"] == "hinge" else v)
+        xml.leaf("key", f"name={quoteattr(key)} qpos=\"{_fmt(*qpos)}\"")
+    xml.close("keyframe")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Regenerate ``avatar_model/avatar.xml`` (or write another height elsewhere)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--height", type=float, default=None, help="body height [m]")
+    parser.add_argument("--out", type=Path, default=avatar_model_dir() / "avatar.xml")
+    args = parser.parse_args(argv)
+    args.out.write_text(build_avatar_xml(args.height))
+    print(f"wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

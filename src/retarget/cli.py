@@ -1,0 +1,182 @@
+"""The ``retarget`` command: a thin shell over the library.
+
+Parses arguments, calls the library, and turns library errors into one line on stderr with a
+non-zero exit code (1 for a failed job, 2 for a usage error). ``-v`` shows log messages and, on an
+error, the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+
+from retarget import __version__
+from retarget.exceptions import RetargetError
+
+logger = logging.getLogger("retarget")
+
+CAMERAS = ("front", "operator")
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line: ``retarget: error: ...``."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"size must be WIDTHxHEIGHT, e.g. 640x480; got {text!r}") from err
+    return width, height
+
+
+class _Progress:
+    """A one-line progress bar on stderr (only when stderr is a terminal)."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+        self.enabled = sys.stderr.isatty()
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        width = 30
+        filled = int(width * done / max(total, 1))
+        sys.stderr.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}")
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _cmd_play(args: argparse.Namespace) -> int:
+    from retarget.playback import play
+    from retarget.render import RenderSettings
+
+    width, height = args.size
+    result = play(
+        args.files,
+        out=None if args.no_video else args.out,
+        png_dir=args.png_dir,
+        camera=args.camera,
+        settings=RenderSettings(width=width, height=height),
+        progress=_Progress("rendering"),
+    )
+    _report_play(result)
+    return 0
+
+
+def _report_play(result) -> None:  # noqa: ANN001 - a PlayResult
+    written = [str(p) for p in (result.video, result.png_dir) if p is not None]
+    print(
+        f"played {result.frames} frames at {result.fps:g} fps "
+        f"({result.render_ms_median:.1f} ms/frame render) -> {', '.join(written)}"
+    )
+    if result.clip.total:
+        print(
+            f"note: {result.clip.total} joint values were beyond the avatar's limits and clipped "
+            f"({', '.join(f'{k} x{v}' for k, v in sorted(result.clip.clipped.items()))})"
+        )
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    from retarget.fba import describe
+
+    print(describe(args.file))
+    return 0
+
+
+def _builtin_gesture(name: str) -> list[Path]:
+    folder = resources.files("retarget") / "gestures"
+    paths = [Path(str(folder / f"{name}.{ext}")) for ext in ("bap", "fap")]
+    existing = [p for p in paths if p.is_file()]
+    if not existing:
+        raise RetargetError(f"no built-in gesture {name!r} in {folder}")
+    return existing
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from retarget.playback import play
+    from retarget.render import RenderSettings
+
+    out_dir = Path(args.out)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise RetargetError(f"cannot create the output folder {out_dir}: {err.strerror}") from err
+    files = _builtin_gesture("greeting")
+    print(f"demo: playing the built-in greeting gesture ({', '.join(p.name for p in files)})")
+    results = []
+    for camera in CAMERAS:
+        results.append(
+            play(
+                files,
+                out=out_dir / f"greeting_{camera}.mp4",
+                camera=camera,
+                settings=RenderSettings(width=640, height=480),
+                progress=_Progress(f"rendering ({camera} camera)"),
+            )
+        )
+        _report_play(results[-1])
+    print(f"demo: outputs in {out_dir.resolve()}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``retarget``."""
+    parser = _Parser(
+        prog="retarget",
+        description="Live body motion from one colour camera to a MuJoCo avatar, as MPEG-4 BAP/FAP.",
+    )
+    parser.add_argument("--version", action="version", version=f"retarget {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress and tracebacks")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    play = sub.add_parser("play", help="play .bap/.fap files on the avatar and write a video")
+    play.add_argument("files", nargs="+", metavar="FILE", help="one .bap and/or one .fap file")
+    play.add_argument("--out", default="avatar.mp4", help="output MP4 (H.264) [default: %(default)s]")
+    play.add_argument("--no-video", action="store_true", help="write no MP4 (use with --png-dir)")
+    play.add_argument("--png-dir", default=None, help="also write every frame as PNG into this folder")
+    play.add_argument("--camera", choices=CAMERAS, default="front", help="[default: %(default)s]")
+    play.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT [default: 640x480]")
+    play.set_defaults(func=_cmd_play)
+
+    inspect = sub.add_parser("inspect", help="describe a .bap/.fap file: header, frames, parameters")
+    inspect.add_argument("file", metavar="FILE")
+    inspect.set_defaults(func=_cmd_inspect)
+
+    demo = sub.add_parser("demo", help="run the built-in demo and write its outputs")
+    demo.add_argument("--out", default="out/demo", help="output folder [default: %(default)s]")
+    demo.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return int(args.func(args))
+    except RetargetError as err:
+        if args.verbose:
+            logger.exception("failed")
+        print(f"retarget: error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("retarget: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,272 @@
+"""Line handling shared by the ``.bap`` and ``.fap`` text formats (readers and writers).
+
+The format (NOTES.md)::
+
+    # optional comment lines
+    <version> <name> <fps> <nframes>
+    <mask: one 0/1 flag per parameter>
+    <frame#> <one value per masked parameter, in id order>
+    ... (a mask line and a value line per frame)
+
+What the reader accepts beyond that, because real files do it: ``#`` comment lines anywhere
+(VREng's sweep files have one between the header and the first mask), blank lines, trailing
+whitespace, Windows and old-Mac line endings, a name made of several tokens or a Windows path
+(version = first token, fps and nframes = last two), and a header frame count that disagrees
+with the frames present (logged; the frames present win). Everything else that is off raises
+:class:`~retarget.exceptions.FbaFormatError` with the 1-based line number.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import re
+import tempfile
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from retarget.exceptions import FbaFormatError
+
+logger = logging.getLogger(__name__)
+
+_INT = re.compile(r"[+-]?\d+")
+_FLOAT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+_VERSION = re.compile(r"\d+(\.\d+)?")
+_HEADER = re.compile(r"\s*\S+\s+(?P<name>.*?)\s+\S+\s+\S+\s*")
+
+
+@dataclass(frozen=True)
+class TextLine:
+    """One non-blank, non-comment line: its 1-based number, its text and its tokens."""
+
+    number: int
+    text: str
+    tokens: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Header:
+    """The header line ``<version> <name> <fps> <nframes>``."""
+
+    version: str
+    name: str
+    fps: float
+    n_frames: int
+    line: int
+
+
+@dataclass(frozen=True)
+class RawFile:
+    """A file split into comments, header and body lines (nothing interpreted yet)."""
+
+    path: Path
+    comments: tuple[str, ...]
+    header: Header
+    body: tuple[TextLine, ...]
+
+
+def load(path: str | Path) -> RawFile:
+    """Read ``path`` and split it into comments, the parsed header and the body lines.
+
+    Raises:
+        FbaFormatError: unreadable or binary file, empty file, missing or malformed header.
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise FbaFormatError(path, None, f"cannot read the file: {err.strerror}") from err
+    if b"\x00" in data:
+        raise FbaFormatError(path, None, "not a text file (it contains NUL bytes)")
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = data.decode("latin-1")  # EPFL-era comment headers are not always UTF-8
+    comments: list[str] = []
+    lines: list[TextLine] = []
+    for number, line in enumerate(re.split(r"\r\n|\r|\n", text), start=1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            comments.append(stripped[1:].strip())
+            continue
+        lines.append(TextLine(number, stripped, tuple(stripped.split())))
+    if not lines:
+        what = f"only {len(comments)} comment lines" if comments else "empty file"
+        raise FbaFormatError(
+            path, None, f"{what}: expected a header line '<version> <name> <fps> <nframes>'"
+        )
+    return RawFile(path, tuple(comments), _parse_header(path, lines[0]), tuple(lines[1:]))
+
+
+def _parse_header(path: Path, line: TextLine) -> Header:
+    tokens = line.tokens
+    if all(token in ("0", "1") for token in tokens) and len(tokens) > 4:
+        raise FbaFormatError(
+            path,
+            line.number,
+            f"missing header line: this line looks like a mask ({len(tokens)} flags); "
+            "expected '<version> <name> <fps> <nframes>' first",
+        )
+    if len(tokens) < 3 or not _VERSION.fullmatch(tokens[0]):
+        raise FbaFormatError(
+            path,
+            line.number,
+            f"malformed header {line.text[:80]!r}: expected '<version> <name> <fps> <nframes>' "
+            "with a version such as 3.2 or 2.1",
+        )
+    fps_token, count_token = tokens[-2], tokens[-1]
+    fps = float(fps_token) if _FLOAT.fullmatch(fps_token) else math.nan
+    if not (math.isfinite(fps) and fps > 0):
+        raise FbaFormatError(
+            path, line.number, f"header fps {fps_token!r} is not a positive number [frames/s]"
+        )
+    if not _INT.fullmatch(count_token) or int(count_token) < 0:
+        raise FbaFormatError(
+            path, line.number, f"header frame count {count_token!r} is not a whole number >= 0"
+        )
+    match = _HEADER.fullmatch(line.text) if len(tokens) >= 4 else None
+    name = match.group("name").strip() if match else ""
+    return Header(tokens[0], name, fps, int(count_token), line.number)
+
+
+def frame_pairs(raw: RawFile) -> Iterator[tuple[int, TextLine, TextLine]]:
+    """Yield ``(frame_index, mask_line, value_line)`` for each frame of the body.
+
+    Raises:
+        FbaFormatError: a mask line with no value line after it.
+    """
+    body = raw.body
+    for index in range(0, len(body), 2):
+        if index + 1 >= len(body):
+            mask_line = body[index]
+            raise FbaFormatError(
+                raw.path,
+                mask_line.number,
+                f"missing value line: the file ends after the mask line of frame {index // 2}; "
+                "expected '<frame#> <values>' after it",
+            )
+        yield index // 2, body[index], body[index + 1]
+
+
+def parse_flags(raw: RawFile, line: TextLine, frame: int) -> list[bool]:
+    """The 0/1 flags of a mask line.
+
+    Raises:
+        FbaFormatError: a flag that is not ``0`` or ``1``.
+    """
+    for position, token in enumerate(line.tokens, start=1):
+        if token not in ("0", "1"):
+            raise FbaFormatError(
+                raw.path,
+                line.number,
+                f"expected the mask line of frame {frame} (0/1 flags), found {token!r} as "
+                f"flag {position}",
+            )
+    return [token == "1" for token in line.tokens]
+
+
+def parse_values(raw: RawFile, line: TextLine, quirks: list[str]) -> tuple[int, list[int]]:
+    """The frame number and the integer values of a value line.
+
+    Decimal values (some writers print floats) are rounded to the nearest unit and noted once in
+    ``quirks``.
+
+    Raises:
+        FbaFormatError: a token that is not a number.
+    """
+    frame_token = line.tokens[0]
+    if not _INT.fullmatch(frame_token):
+        raise FbaFormatError(
+            raw.path, line.number, f"expected a whole frame number first, found {frame_token!r}"
+        )
+    values = []
+    for position, token in enumerate(line.tokens[1:], start=1):
+        if _INT.fullmatch(token):
+            values.append(int(token))
+        elif _FLOAT.fullmatch(token):
+            values.append(round(float(token)))
+            note = "decimal values rounded to the nearest unit"
+            if note not in quirks:
+                quirks.append(note)
+        else:
+            raise FbaFormatError(
+                raw.path,
+                line.number,
+                f"value {position} is {token!r}: expected an integer parameter value",
+            )
+    return int(frame_token), values
+
+
+def value_count_error(
+    raw: RawFile, mask_line: TextLine, value_line: TextLine, frame: int, expected: str, found: int
+) -> FbaFormatError:
+    """The error for a value line whose length does not fit its mask."""
+    hint = ""
+    if all(token in ("0", "1") for token in value_line.tokens) and len(value_line.tokens) == len(
+        mask_line.tokens
+    ):
+        hint = f" (this looks like a mask line: the value line of frame {frame} is missing)"
+    return FbaFormatError(
+        raw.path,
+        value_line.number,
+        f"frame {frame}: the mask on line {mask_line.number} asks for {expected} after the frame "
+        f"number, found {found}{hint}",
+    )
+
+
+def check_frame_count(raw: RawFile, n_frames: int, quirks: list[str]) -> None:
+    """Log and note a header frame count that disagrees with the frames present.
+
+    Raises:
+        FbaFormatError: the header announces frames but the file has none.
+    """
+    announced = raw.header.n_frames
+    if n_frames == 0 and announced > 0:
+        raise FbaFormatError(
+            raw.path,
+            raw.header.line,
+            f"no frames: the header announces {announced} frames but nothing follows it",
+        )
+    if announced != n_frames:
+        logger.warning(
+            "%s: header announces %d frames, the file holds %d; using %d",
+            raw.path,
+            announced,
+            n_frames,
+            n_frames,
+        )
+        quirks.append(f"header announces {announced} frames, file holds {n_frames}")
+
+
+def header_text(version: str, name: str, fps: float, n_frames: int) -> str:
+    """The header line; whitespace in ``name`` becomes ``_`` so every reader finds 4 tokens."""
+    token = re.sub(r"\s+", "_", name.strip()) or "unnamed"
+    return f"{version} {token} {fps:.10g} {n_frames}"
+
+
+def write_atomic(path: str | Path, lines: Iterable[str]) -> Path:
+    """Write ``lines`` (newline-terminated) to a temporary file beside ``path``, then rename.
+
+    A reader never sees a half-written file: until the rename, ``path`` is untouched.
+
+    Raises:
+        OSError: the folder is not writable (the temporary file is removed).
+    """
+    path = Path(path)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="ascii", newline="\n") as f:
+            for line in lines:
+                f.write(line)
+                f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp_name, path)
+    except BaseException:
+        Path(tmp_name).unlink(missing_ok=True)
+        raise
+    return path

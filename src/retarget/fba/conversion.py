@@ -1,0 +1,274 @@
+"""Avatar poses <-> MPEG-4 BAP and FAP frames, driven by the joint map of ``avatar.toml``.
+
+BAP rotations are integers in 1e-5 rad (value = round(angle_rad * 1e5)). Face joints carry FAPs:
+a slide joint moves by FAP * FAPU [m]; a hinge with a ``lever_site`` (the jaw) turns by the
+displacement of that site divided by its distance from the hinge; an angular FAP (eyeballs) is
+1e-5 rad. Head rotation FAPs 48-50 are the sum of the neck joints (vc4 + skullbase) on export and
+go to skullbase on import when the file animates no neck BAP.
+
+On import, angles beyond the avatar's joint limits are clipped and counted (real files carry poses
+our avatar cannot take, e.g. VREng's 360-degree sweeps).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from retarget.avatar import Avatar, JointSpec
+from retarget.exceptions import FbaError
+from retarget.fba.fapu import AU_RAD
+from retarget.fba.io import FbaAnimation
+from retarget.fba.tables import FAPS, NUM_BAPS, NUM_FAPS
+
+logger = logging.getLogger(__name__)
+
+#: Head rotation FAPs and the joint suffix they sum over on export.
+_HEAD_FAPS = {48: "tilt", 49: "torsion", 50: "roll"}
+
+
+@dataclass(frozen=True)
+class _FapJoint:
+    """How one face joint's qpos relates to its FAP: qpos = fap_value * scale."""
+
+    joint: JointSpec
+    scale: float  # [m per FAP unit] for slides, [rad per FAP unit] for hinges
+
+
+@dataclass(frozen=True)
+class ClipReport:
+    """How many joint values an import had to clip to the avatar's limits.
+
+    Attributes:
+        clipped: joint name -> number of frames clipped.
+        frames: frames converted.
+    """
+
+    clipped: dict[str, int]
+    frames: int
+
+    @property
+    def total(self) -> int:
+        """Clipped joint values over all frames."""
+        return sum(self.clipped.values())
+
+
+class FbaMap:
+    """The avatar's BAP and FAP mapping, precomputed for fast per-frame conversion.
+
+    Args:
+        avatar: the loaded avatar.
+    """
+
+    def __init__(self, avatar: Avatar) -> None:
+        self.avatar = avatar
+        self.bap_joints = tuple(j for j in avatar.joints if j.bap is not None)
+        self.fap_joints = tuple(self._fap_joint(j) for j in avatar.joints if j.fap is not None)
+        self.head_joints = {
+            fap: tuple(j for j in avatar.joints if j.name in (f"vc4_{axis}", f"skullbase_{axis}"))
+            for fap, axis in _HEAD_FAPS.items()
+        }
+        self.lower, self.upper = avatar.lower_upper()
+        self.bap_mask = np.zeros(NUM_BAPS, dtype=bool)
+        self.bap_mask[[j.bap - 1 for j in self.bap_joints]] = True  # type: ignore[operator]
+        self.fap_mask = np.zeros(NUM_FAPS, dtype=bool)
+        self.fap_mask[[fj.joint.fap - 1 for fj in self.fap_joints]] = True  # type: ignore[operator]
+        self.fap_mask[[fap - 1 for fap in _HEAD_FAPS]] = True
+
+    def _fap_joint(self, joint: JointSpec) -> _FapJoint:
+        spec = FAPS[joint.fap - 1]  # type: ignore[operator]
+        if spec.units == "AU":
+            if joint.kind != "hinge":
+                raise FbaError(f"{joint.name} carries angular FAP {spec.name} but is a slide joint")
+            return _FapJoint(joint, AU_RAD)
+        unit_m = self.avatar.fapu.unit(spec.units)
+        if joint.kind == "slide":
+            return _FapJoint(joint, unit_m)
+        if joint.lever_site is None:
+            raise FbaError(
+                f"hinge {joint.name} carries displacement FAP {spec.name} [{spec.units}] but has no "
+                "lever_site in avatar.toml to turn the displacement into an angle"
+            )
+        return _FapJoint(joint, unit_m / self._lever_m(joint))
+
+    def _lever_m(self, joint: JointSpec) -> float:
+        model = self.avatar.model
+        data = self.avatar.new_data()
+        jnt_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint.name)
+        site = self.avatar.site_position(data, joint.lever_site)  # type: ignore[arg-type]
+        lever = float(np.linalg.norm(site - data.xanchor[jnt_id]))
+        if lever < 1e-3:
+            raise FbaError(f"lever site of {joint.name} lies on its hinge")
+        return lever
+
+    # -- export ---------------------------------------------------------------------------------
+
+    def pose_to_baps(self, qpos: npt.ArrayLike) -> npt.NDArray[np.int64]:
+        """(296,) BAP values [1e-5 rad] of a pose; :attr:`bap_mask` says which are set."""
+        q = np.asarray(qpos, dtype=np.float64)
+        values = np.zeros(NUM_BAPS, dtype=np.int64)
+        for j in self.bap_joints:
+            values[j.bap - 1] = round(q[j.qpos_index] / AU_RAD)  # type: ignore[operator]
+        return values
+
+    def pose_to_faps(self, qpos: npt.ArrayLike) -> npt.NDArray[np.int64]:
+        """(68,) FAP values [FAPU, AU] of a pose; :attr:`fap_mask` says which are set."""
+        q = np.asarray(qpos, dtype=np.float64)
+        values = np.zeros(NUM_FAPS, dtype=np.int64)
+        for fj in self.fap_joints:
+            values[fj.joint.fap - 1] = round(q[fj.joint.qpos_index] / fj.scale)  # type: ignore[operator]
+        for fap, joints in self.head_joints.items():
+            values[fap - 1] = round(sum(q[j.qpos_index] for j in joints) / AU_RAD)
+        return values
+
+    # -- import ---------------------------------------------------------------------------------
+
+    def apply_baps(
+        self, values: npt.ArrayLike, mask: npt.ArrayLike, qpos: npt.NDArray[np.float64]
+    ) -> None:
+        """Set the joints of ``qpos`` (in place) from one frame of BAPs [1e-5 rad].
+
+        A joint is set when its BAP or one of its ``bap_sum`` BAPs is masked; the masked ones add.
+        """
+        v = np.asarray(values, dtype=np.float64)
+        m = np.asarray(mask, dtype=bool)
+        for j in self.bap_joints:
+            ids = (j.bap, *j.bap_sum)
+            present = [i for i in ids if m[i - 1]]  # type: ignore[operator]
+            if present:
+                qpos[j.qpos_index] = sum(v[i - 1] for i in present) * AU_RAD
+
+    def apply_faps(
+        self,
+        values: npt.ArrayLike,
+        mask: npt.ArrayLike,
+        qpos: npt.NDArray[np.float64],
+        *,
+        neck_from_baps: bool = False,
+    ) -> None:
+        """Set the face joints (and, unless the BAPs drive the neck, the head) from FAPs."""
+        v = np.asarray(values, dtype=np.float64)
+        m = np.asarray(mask, dtype=bool)
+        for fj in self.fap_joints:
+            fap = fj.joint.fap
+            source = (
+                fap
+                if m[fap - 1]
+                else next(  # type: ignore[operator]
+                    (f for f in fj.joint.fap_fallback if m[f - 1]), None
+                )
+            )
+            if source is not None:
+                qpos[fj.joint.qpos_index] = v[source - 1] * fj.scale
+        if not neck_from_baps:
+            for j in self.avatar.joints:
+                if j.fap_alt is not None and m[j.fap_alt - 1]:
+                    qpos[j.qpos_index] = v[j.fap_alt - 1] * AU_RAD
+
+    def clip(self, qpos: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
+        """Clip ``qpos`` to the joint limits in place; returns which entries were clipped."""
+        out = (qpos < self.lower) | (qpos > self.upper)
+        np.clip(qpos, self.lower, self.upper, out=qpos)
+        return out
+
+
+@functools.lru_cache(maxsize=4)
+def fba_map(avatar: Avatar) -> FbaMap:
+    """The (cached) :class:`FbaMap` of an avatar."""
+    return FbaMap(avatar)
+
+
+def animation_to_poses(
+    avatar: Avatar,
+    *,
+    bap: FbaAnimation | None = None,
+    fap: FbaAnimation | None = None,
+) -> tuple[npt.NDArray[np.float64], ClipReport]:
+    """Turn a BAP and/or FAP animation into avatar poses.
+
+    Each frame starts from the previous one (a parameter not sent keeps its value, as an MPEG-4
+    decoder does), the first from the rest pose. With both files, the longer sets the frame count
+    and the shorter holds its last frame.
+
+    Returns:
+        (n_frames, nq) poses [rad, m] and a report of the values clipped to joint limits.
+    """
+    if bap is None and fap is None:
+        raise FbaError("animation_to_poses needs a BAP or a FAP animation")
+    for anim, kind in ((bap, "bap"), (fap, "fap")):
+        if anim is not None and anim.kind != kind:
+            raise FbaError(f"expected a {kind.upper()} animation, got a {anim.kind.upper()} one")
+    fmap = fba_map(avatar)
+    n = max(a.values.shape[0] for a in (bap, fap) if a is not None)
+    poses = np.empty((n, avatar.model.nq))
+    q = avatar.rest_qpos
+    clipped = np.zeros(avatar.model.nq, dtype=np.int64)
+    neck_bap_ids = [
+        i
+        for j in avatar.joints
+        if j.name.startswith(("vc4_", "skullbase_"))
+        for i in (j.bap, *j.bap_sum)
+    ]
+    for k in range(n):
+        neck_from_baps = False
+        if bap is not None:
+            kb = min(k, bap.values.shape[0] - 1)
+            fmap.apply_baps(bap.values[kb], bap.mask[kb], q)
+            neck_from_baps = bool(bap.mask[kb, [i - 1 for i in neck_bap_ids]].any())
+        if fap is not None:
+            kf = min(k, fap.values.shape[0] - 1)
+            fmap.apply_faps(fap.values[kf], fap.mask[kf], q, neck_from_baps=neck_from_baps)
+        shown = q.copy()
+        clipped += fmap.clip(shown)
+        poses[k] = shown
+    report = ClipReport(
+        clipped={avatar.joints[i].name: int(c) for i, c in enumerate(clipped) if c},
+        frames=n,
+    )
+    if report.total:
+        logger.info(
+            "clipped %d joint values to the avatar's limits: %s", report.total, report.clipped
+        )
+    return poses, report
+
+
+def poses_to_animations(
+    avatar: Avatar, poses: npt.ArrayLike, *, fps: float, name: str = "retarget"
+) -> tuple[FbaAnimation, FbaAnimation]:
+    """Turn (n_frames, nq) avatar poses into a BAP and a FAP animation (every carried param masked)."""
+    q = np.asarray(poses, dtype=np.float64)
+    if q.ndim != 2 or q.shape[1] != avatar.model.nq:
+        raise FbaError(f"poses must be (n_frames, {avatar.model.nq}); got {q.shape}")
+    fmap = fba_map(avatar)
+    bap_values = (
+        np.stack([fmap.pose_to_baps(row) for row in q])
+        if len(q)
+        else np.zeros((0, NUM_BAPS), np.int64)
+    )
+    fap_values = (
+        np.stack([fmap.pose_to_faps(row) for row in q])
+        if len(q)
+        else np.zeros((0, NUM_FAPS), np.int64)
+    )
+    bap = FbaAnimation(
+        kind="bap",
+        version="3.2",
+        name=name,
+        fps=fps,
+        values=bap_values,
+        mask=np.tile(fmap.bap_mask, (len(q), 1)),
+    )
+    fap = FbaAnimation(
+        kind="fap",
+        version="2.1",
+        name=name,
+        fps=fps,
+        values=fap_values,
+        mask=np.tile(fmap.fap_mask, (len(q), 1)),
+    )
+    return bap, fap

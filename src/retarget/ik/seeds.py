@@ -1,0 +1,75 @@
+"""Closed-form arm poses that put the hand on a target: seeds for escaping IK local minima.
+
+With the wrist straight, the palm site lies on the forearm axis, so the arm is a spherical
+shoulder + revolute elbow chain: the elbow angle follows from the shoulder-target distance (law
+of cosines) and the elbow may sit anywhere on a circle around the shoulder-target line (the swivel
+angle). For each swivel angle we build the upper arm's orientation and decompose it into the
+avatar's shoulder angles (flexion about -x, then abduct about -y, then twisting about -z).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+
+def _euler_xyz(R: npt.NDArray[np.float64]) -> tuple[float, float, float]:
+    """Angles (a, b, c) [rad] with R = Rx(a) @ Ry(b) @ Rz(c)."""
+    b = float(np.arcsin(np.clip(R[0, 2], -1.0, 1.0)))
+    a = float(np.arctan2(-R[1, 2], R[2, 2]))
+    c = float(np.arctan2(-R[0, 1], R[0, 0]))
+    return a, b, c
+
+
+def arm_seeds(
+    target_from_shoulder: npt.ArrayLike,
+    *,
+    upper_arm_m: float,
+    forearm_m: float,
+    n_swivel: int = 8,
+) -> list[tuple[float, float, float, float]]:
+    """Shoulder and elbow angles that reach a target, for ``n_swivel`` elbow positions.
+
+    Args:
+        target_from_shoulder: (3,) target minus shoulder centre, world axes [m].
+        upper_arm_m: shoulder to elbow [m].
+        forearm_m: elbow to palm site with the wrist straight [m].
+        n_swivel: elbow positions tried around the shoulder-target axis.
+
+    Returns:
+        (shoulder_flexion, shoulder_abduct, shoulder_twisting, elbow_flexion) [rad] per seed; the
+        caller checks them against the joint limits.
+    """
+    p = np.asarray(target_from_shoulder, dtype=np.float64)
+    L1, L2 = upper_arm_m, forearm_m
+    r = float(np.clip(np.linalg.norm(p), abs(L1 - L2) + 1e-6, L1 + L2 - 1e-6))
+    direction = p / max(np.linalg.norm(p), 1e-9)
+    cos_elbow = (r * r - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)
+    elbow = float(np.arccos(np.clip(cos_elbow, -1.0, 1.0)))  # 0 = straight
+    # Angle at the shoulder between the target line and the upper arm.
+    cos_shoulder = (L1 * L1 + r * r - L2 * L2) / (2.0 * L1 * r)
+    alpha = float(np.arccos(np.clip(cos_shoulder, -1.0, 1.0)))
+    helper = np.array([0.0, 0.0, 1.0]) if abs(direction[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = np.cross(direction, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(direction, e1)
+    seeds = []
+    for k in range(n_swivel):
+        phi = 2.0 * np.pi * k / n_swivel
+        radial = np.cos(phi) * e1 + np.sin(phi) * e2
+        elbow_dir = np.cos(alpha) * direction + np.sin(alpha) * radial
+        elbow_pos = L1 * elbow_dir
+        z_axis = -elbow_dir  # the upper arm hangs along -z of its frame
+        forearm = p - elbow_pos
+        perpendicular = forearm - np.dot(forearm, elbow_dir) * elbow_dir
+        if np.linalg.norm(perpendicular) < 1e-9:  # straight arm: any bending plane
+            perpendicular = radial - np.dot(radial, elbow_dir) * elbow_dir
+        y_axis = -perpendicular / np.linalg.norm(perpendicular)  # the elbow bends towards -y
+        x_axis = np.cross(y_axis, z_axis)
+        R = np.column_stack([x_axis, y_axis, z_axis])
+        a, b, c = _euler_xyz(R)
+        # R = Rx(a)Ry(b)Rz(c) = Rx(a + pi)Ry(pi - b)Rz(c + pi): both branches are seeds.
+        for aa, bb, cc in ((a, b, c), (a + np.pi, np.pi - b, c + np.pi)):
+            aa, bb, cc = (float((v + np.pi) % (2.0 * np.pi) - np.pi) for v in (aa, bb, cc))
+            seeds.append((-aa, -bb, -cc, elbow))
+    return seeds

@@ -1,0 +1,480 @@
+"""Hand-position IK on the avatar's arms with mink: warm-started, a few iterations per frame.
+
+Per frame and hand: the target is clamped to the arm's reach, mink solves a QP with a
+position-only :class:`mink.FrameTask` per hand, a :class:`mink.PostureTask` regulariser, joint
+limits, collision avoidance between the forearms/hands and the body, and a velocity limit. A
+reachable target that stays more than ``reseed_error_m`` off for more than ``reseed_after_frames``
+frames (a warm-start local minimum, e.g. a hand caught on the wrong side of the chest) re-seeds that
+arm from a few canonical poses and keeps the best.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import mink
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from retarget.avatar import HAND_SITES, Avatar
+from retarget.exceptions import IKError
+from retarget.ik.model import ARM_DOFS, ARM_GEOMS, BODY_GEOMS, ArmModel, build_arm_model
+from retarget.ik.seeds import arm_seeds
+
+logger = logging.getLogger(__name__)
+
+SIDES = ("right", "left")
+
+
+class HandStatus(enum.Enum):
+    """How a hand's solve ended this frame."""
+
+    CONVERGED = "converged"  # within tolerance of its target
+    CLAMPED = "clamped"  # target out of reach: the hand ends at the closest reachable point
+    RESEEDED = "reseeded"  # a local minimum was escaped by re-seeding the arm
+    MOVING = "moving"  # still on its way (more frames at this target will close the gap)
+    FREE = "free"  # no target: the arm follows the posture task
+
+
+@dataclass(frozen=True)
+class HandResult:
+    """One hand's outcome.
+
+    Attributes:
+        status: see :class:`HandStatus`.
+        error_m: remaining distance between the hand site and its (clamped) target [m].
+        target: the target actually pursued, after clamping, (3,) world [m]; ``None`` if free.
+        requested: the target as given, (3,) world [m]; ``None`` if free.
+        position: where the hand site ended, (3,) world [m].
+    """
+
+    status: HandStatus
+    error_m: float
+    target: npt.NDArray[np.float64] | None
+    requested: npt.NDArray[np.float64] | None
+    position: npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """A frame's IK outcome.
+
+    Attributes:
+        qpos: the full avatar's qpos with the arm joints solved [rad, m] (a copy).
+        hands: per side ("right", "left").
+        iterations: QP iterations this frame took (re-seeding included).
+    """
+
+    qpos: npt.NDArray[np.float64]
+    hands: dict[str, HandResult]
+    iterations: int
+
+
+@dataclass(frozen=True)
+class IKSettings:
+    """Solver options (defaults tuned for 25-30 fps tracking).
+
+    Attributes:
+        max_iterations: QP iterations per frame.
+        tolerance_m: a hand within this of its target has converged [m].
+        frame_dt_s: time step per iteration for the velocity limit [s].
+        max_joint_speed_rad_s: velocity limit of every arm joint [rad/s].
+        posture_cost: weight of the posture regulariser (relative to 1 for hand position).
+        damping: Levenberg-Marquardt damping of the QP.
+        collision_margin_m: distance kept between forearms/hands and the body [m].
+        collision_detection_m: distance at which collision avoidance starts acting [m].
+        reach_margin: targets are clamped to this fraction of the straight-arm reach.
+        reseed_error_m: a reachable target further off than this counts as stuck [m].
+        reseed_after_frames: stuck frames tolerated before re-seeding.
+        reseed_iterations: iterations run from each seed.
+        refine_after_frames: a reachable target still more than twice the tolerance off after
+            this many frames (slow convergence along a limit) also re-seeds.
+        solver: QP solver name for qpsolvers (mink's backend).
+    """
+
+    max_iterations: int = 3
+    tolerance_m: float = 1e-3
+    frame_dt_s: float = 1.0 / 25.0
+    max_joint_speed_rad_s: float = 12.0
+    posture_cost: float = 1e-3
+    damping: float = 1e-4
+    collision_margin_m: float = 0.01
+    collision_detection_m: float = 0.06
+    reach_margin: float = 0.995
+    reseed_error_m: float = 0.01
+    reseed_after_frames: int = 3
+    reseed_iterations: int = 25
+    refine_after_frames: int = 10
+    solver: str = "daqp"
+
+    def __post_init__(self) -> None:
+        checks = {
+            "max_iterations": self.max_iterations >= 1,
+            "tolerance_m": self.tolerance_m > 0,
+            "frame_dt_s": self.frame_dt_s > 0,
+            "max_joint_speed_rad_s": self.max_joint_speed_rad_s > 0,
+            "posture_cost": self.posture_cost >= 0,
+            "damping": self.damping >= 0,
+            "collision_margin_m": self.collision_margin_m >= 0,
+            "collision_detection_m": self.collision_detection_m > self.collision_margin_m,
+            "reach_margin": 0.5 < self.reach_margin <= 1.0,
+            "reseed_error_m": self.reseed_error_m > self.tolerance_m,
+            "reseed_after_frames": self.reseed_after_frames >= 0,
+            "reseed_iterations": self.reseed_iterations >= 1,
+            "refine_after_frames": self.refine_after_frames >= self.reseed_after_frames,
+        }
+        bad = [name for name, ok in checks.items() if not ok]
+        if bad:
+            raise IKError(f"invalid IK settings {bad}: {self!r}")
+
+
+#: Canonical arm poses [deg] tried when re-seeding (shoulder flexion, abduct, twisting, elbow).
+_SEED_POSES_DEG = (
+    (10.0, 8.0, 0.0, 25.0),  # relaxed
+    (60.0, 10.0, 20.0, 60.0),  # hand in front of the belly
+    (90.0, 0.0, 0.0, 0.0),  # arm straight forward
+    (30.0, 60.0, -10.0, 30.0),  # arm out to the side
+    (150.0, 20.0, 0.0, 20.0),  # arm up
+    (60.0, -10.0, 60.0, 120.0),  # hand to the opposite shoulder
+    (20.0, 30.0, -60.0, 100.0),  # forearm out, elbow low
+)
+
+
+@dataclass
+class _SideState:
+    stuck_frames: int = 0
+    lingering_frames: int = 0
+    last_status: HandStatus = HandStatus.FREE
+    seeds: list[npt.NDArray[np.float64]] = field(default_factory=list)
+
+
+class HandIK:
+    """Solves both hands' positions frame by frame, warm-started from the previous frame.
+
+    Args:
+        avatar: the loaded avatar.
+        settings: solver options.
+    """
+
+    def __init__(self, avatar: Avatar, *, settings: IKSettings | None = None) -> None:
+        self.avatar = avatar
+        self.settings = settings or IKSettings()
+        self.arms: ArmModel = build_arm_model(avatar)
+        model = self.arms.model
+        self.configuration = mink.Configuration(model)
+        self._posture_q = self.arms.from_full(avatar.keyframe("ready"))
+        self.hand_tasks = {
+            side: mink.FrameTask(
+                frame_name=HAND_SITES[side],
+                frame_type="site",
+                position_cost=1.0,
+                orientation_cost=0.0,
+                lm_damping=1e-6,
+            )
+            for side in SIDES
+        }
+        self.posture_task = mink.PostureTask(model=model, cost=self.settings.posture_cost)
+        self.posture_task.set_target(self._posture_q)
+        self.limits = self._make_limits(model)
+        configuration_limit, velocity_limit, collision_limit = self.limits
+        self._limit_sets = (
+            self.limits,
+            [configuration_limit, collision_limit],
+            [configuration_limit],
+        )
+        self.relaxed_steps = 0  # QP steps that needed a limit dropped (infeasible otherwise)
+        self._site_ids = {
+            side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, HAND_SITES[side])
+            for side in SIDES
+        }
+        self._shoulder_ids = {
+            side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.arms.shoulder_body[side])
+            for side in SIDES
+        }
+        self.reach_m = self._straight_arm_reach()
+        self._lengths = self._segment_lengths()
+        self._dof_limits = {
+            side: (
+                model.jnt_range[[model.joint(n).id for n in self._side_joint_names(side)], 0],
+                model.jnt_range[[model.joint(n).id for n in self._side_joint_names(side)], 1],
+            )
+            for side in SIDES
+        }
+        self._sides = {side: _SideState(seeds=self._seed_list(side)) for side in SIDES}
+        self.reset()
+
+    # -- set-up ---------------------------------------------------------------------------------
+
+    def _make_limits(self, model: mujoco.MjModel) -> list[mink.Limit]:
+        s = self.settings
+        arm_geoms = [f"{p}_{g}" for p in ("r", "l") for g in ARM_GEOMS]
+        for name in arm_geoms + list(BODY_GEOMS):
+            if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name) < 0:
+                raise IKError(f"the avatar has no geom {name!r} that collision avoidance needs")
+        return [
+            mink.ConfigurationLimit(model=model, gain=0.95, min_distance_from_limits=0.0),
+            mink.VelocityLimit(
+                model=model,
+                velocities={name: s.max_joint_speed_rad_s for name in self.arms.joint_names},
+            ),
+            mink.CollisionAvoidanceLimit(
+                model=model,
+                geom_pairs=[(arm_geoms, list(BODY_GEOMS))],
+                gain=0.85,
+                minimum_distance_from_collisions=s.collision_margin_m,
+                collision_detection_distance=s.collision_detection_m,
+            ),
+        ]
+
+    def _straight_arm_reach(self) -> dict[str, float]:
+        """Shoulder-to-palm distance with the arm straight (the rest pose) [m]."""
+        self.configuration.update(np.zeros(self.arms.model.nq))
+        data = self.configuration.data
+        return {
+            side: float(
+                np.linalg.norm(
+                    data.site_xpos[self._site_ids[side]] - data.xpos[self._shoulder_ids[side]]
+                )
+            )
+            for side in SIDES
+        }
+
+    @staticmethod
+    def _side_joint_names(side: str) -> list[str]:
+        prefix = "r" if side == "right" else "l"
+        return [f"{prefix}_{dof}" for dof in ARM_DOFS]
+
+    def _seed_list(self, side: str) -> list[npt.NDArray[np.float64]]:
+        prefix = "r" if side == "right" else "l"
+        mirror = -1.0 if side == "right" else 1.0  # abduct/twisting signs flip on the right
+        dofs = self.arms.side_dofs[side]
+        seeds = []
+        for flex, abd, twist, elbow in _SEED_POSES_DEG:
+            values = dict.fromkeys(ARM_DOFS, 0.0)
+            values.update(
+                shoulder_flexion=flex,
+                shoulder_abduct=mirror * abd,
+                shoulder_twisting=-mirror * twist,
+                elbow_flexion=elbow,
+            )
+            seed = np.radians([values[d] for d in ARM_DOFS])
+            lo = self.arms.model.jnt_range[[self.arms.model.joint(f"{prefix}_{d}").id for d in ARM_DOFS], 0]
+            hi = self.arms.model.jnt_range[[self.arms.model.joint(f"{prefix}_{d}").id for d in ARM_DOFS], 1]
+            seeds.append(np.clip(seed, lo, hi))
+        assert len(dofs) == len(ARM_DOFS)
+        return seeds
+
+    def _segment_lengths(self) -> dict[str, tuple[float, float]]:
+        """(shoulder-elbow, elbow-palm site) lengths per side [m], at rest."""
+        model = self.arms.model
+        self.configuration.update(np.zeros(model.nq))
+        data = self.configuration.data
+        out = {}
+        for side in SIDES:
+            prefix = "r" if side == "right" else "l"
+            elbow = data.xpos[model.body(f"{prefix}_forearm").id]
+            out[side] = (
+                float(np.linalg.norm(elbow - data.xpos[self._shoulder_ids[side]])),
+                float(np.linalg.norm(data.site_xpos[self._site_ids[side]] - elbow)),
+            )
+        return out
+
+    def _analytic_seeds(self, side: str, target: npt.NDArray[np.float64]) -> list[npt.NDArray[np.float64]]:
+        """Closed-form arm poses on the target (wrist straight), those within the joint limits."""
+        L1, L2 = self._lengths[side]
+        lo, hi = self._dof_limits[side]
+        seeds = []
+        for flex, abd, twist, elbow in arm_seeds(
+            target - self.shoulder_position(side), upper_arm_m=L1, forearm_m=L2, n_swivel=12
+        ):
+            seed = np.zeros(len(ARM_DOFS))
+            seed[ARM_DOFS.index("shoulder_flexion")] = flex
+            seed[ARM_DOFS.index("shoulder_abduct")] = abd
+            seed[ARM_DOFS.index("shoulder_twisting")] = twist
+            seed[ARM_DOFS.index("elbow_flexion")] = elbow
+            if np.all(seed >= lo) and np.all(seed <= hi):
+                seeds.append(seed)
+        return seeds
+
+    # -- state ----------------------------------------------------------------------------------
+
+    def reset(self, qpos: npt.ArrayLike | None = None) -> None:
+        """Start again from ``qpos`` (a full-avatar qpos; default: the ``ready`` keyframe)."""
+        q_full = self.avatar.keyframe("ready") if qpos is None else np.asarray(qpos, float)
+        self._q_full = np.array(q_full, dtype=np.float64)
+        self.configuration.update(self.arms.from_full(q_full))
+        for state in self._sides.values():
+            state.stuck_frames = 0
+            state.lingering_frames = 0
+            state.last_status = HandStatus.FREE
+
+    @property
+    def q(self) -> npt.NDArray[np.float64]:
+        """The current arm configuration (IK model qpos), a copy."""
+        return self.configuration.q.copy()
+
+    def hand_position(self, side: str) -> npt.NDArray[np.float64]:
+        """Current world position [m] of a hand site."""
+        return self.configuration.data.site_xpos[self._site_ids[side]].copy()
+
+    def shoulder_position(self, side: str) -> npt.NDArray[np.float64]:
+        """World position [m] of a shoulder joint centre (fixed: the torso does not move in IK)."""
+        return self.configuration.data.xpos[self._shoulder_ids[side]].copy()
+
+    # -- solving --------------------------------------------------------------------------------
+
+    def clamp_to_reach(self, side: str, target: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], bool]:
+        """The closest point to ``target`` within the arm's reach sphere; True if it moved."""
+        target = np.asarray(target, dtype=np.float64)
+        shoulder = self.shoulder_position(side)
+        offset = target - shoulder
+        dist = float(np.linalg.norm(offset))
+        limit = self.reach_m[side] * self.settings.reach_margin
+        if dist <= limit:
+            return target.copy(), False
+        return shoulder + offset * (limit / dist), True
+
+    def _iterate(self, tasks: list[mink.Task], iterations: int) -> int:
+        s = self.settings
+        done = 0
+        for _ in range(iterations):
+            velocity = self._solve_qp(tasks)
+            self.configuration.integrate_inplace(velocity, s.frame_dt_s)
+            done += 1
+            if self._all_within(tasks):
+                break
+        return done
+
+    def _solve_qp(self, tasks: list[mink.Task]) -> npt.NDArray[np.float64]:
+        """One mink QP step; when the limits conflict, drop the velocity limit, then collisions.
+
+        The QP becomes infeasible when a geom already sits closer to the body than the margin
+        and escaping needs more than the velocity limit allows in one step.
+        """
+        s = self.settings
+        err: Exception | None = None
+        for limits in self._limit_sets:
+            try:
+                return mink.solve_ik(
+                    configuration=self.configuration,
+                    tasks=tasks,
+                    dt=s.frame_dt_s,
+                    solver=s.solver,
+                    damping=s.damping,
+                    safety_break=False,
+                    limits=limits,
+                )
+            except mink.NoSolutionFound as exc:
+                err = exc
+                self.relaxed_steps += 1
+        raise IKError(f"the IK QP has no solution ({s.solver}) even with joint limits alone: {err}")
+
+    def _all_within(self, tasks: list[mink.Task]) -> bool:
+        data = self.configuration.data
+        for side, task in self.hand_tasks.items():
+            if task in tasks:
+                target = task.transform_target_to_world
+                assert target is not None
+                if np.linalg.norm(data.site_xpos[self._site_ids[side]] - target.translation()) > (
+                    self.settings.tolerance_m
+                ):
+                    return False
+        return True
+
+    def _error(self, side: str, target: npt.NDArray[np.float64]) -> float:
+        return float(np.linalg.norm(self.hand_position(side) - target))
+
+    def _reseed(self, side: str, target: npt.NDArray[np.float64], tasks: list[mink.Task]) -> int:
+        """Try each seed for one arm; keep the configuration that ends closest to ``target``."""
+        dofs = self.arms.side_dofs[side]
+        best_q = self.configuration.q.copy()
+        best_err = self._error(side, target)
+        iterations = 0
+        for seed in self._analytic_seeds(side, target) + self._sides[side].seeds:
+            q = best_q.copy()
+            q[dofs] = seed
+            self.configuration.update(q)
+            iterations += self._iterate(tasks, self.settings.reseed_iterations)
+            err = self._error(side, target)
+            if err < best_err - 1e-6:
+                best_q, best_err = self.configuration.q.copy(), err
+        self.configuration.update(best_q)
+        return iterations
+
+    def solve(
+        self,
+        targets: Mapping[str, npt.ArrayLike | None],
+        *,
+        max_iterations: int | None = None,
+    ) -> IKResult:
+        """Move the hands towards ``targets`` for one frame.
+
+        Args:
+            targets: per side ("right"/"left") a (3,) world position [m], or ``None`` to let that
+                arm follow the posture task. Missing sides count as ``None``.
+            max_iterations: override of ``settings.max_iterations`` for this call.
+
+        Returns:
+            The new pose and each hand's status and remaining error.
+        """
+        unknown = sorted(set(targets) - set(SIDES))
+        if unknown:
+            raise IKError(f"unknown hand side(s) {unknown}; expected {list(SIDES)}")
+        requested: dict[str, npt.NDArray[np.float64] | None] = {}
+        pursued: dict[str, npt.NDArray[np.float64]] = {}
+        clamped: dict[str, bool] = {}
+        tasks: list[mink.Task] = [self.posture_task]
+        for side in SIDES:
+            value = targets.get(side)
+            if value is None:
+                requested[side] = None
+                continue
+            target = np.asarray(value, dtype=np.float64)
+            if target.shape != (3,) or not np.all(np.isfinite(target)):
+                raise IKError(f"{side} hand target must be a finite (3,) position [m]; got {value!r}")
+            requested[side] = target
+            pursued[side], clamped[side] = self.clamp_to_reach(side, target)
+            self.hand_tasks[side].set_target(mink.SE3.from_translation(pursued[side]))
+            tasks.append(self.hand_tasks[side])
+        iterations = self._iterate(tasks, max_iterations or self.settings.max_iterations)
+        reseeded: set[str] = set()
+        for side, target in pursued.items():
+            state = self._sides[side]
+            error = self._error(side, target)
+            stuck = not clamped[side] and error > self.settings.reseed_error_m
+            lingering = not clamped[side] and error > 2.0 * self.settings.tolerance_m
+            state.stuck_frames = state.stuck_frames + 1 if stuck else 0
+            state.lingering_frames = state.lingering_frames + 1 if lingering else 0
+            if (
+                state.stuck_frames > self.settings.reseed_after_frames
+                or state.lingering_frames > self.settings.refine_after_frames
+            ):
+                state.lingering_frames = 0
+                before = self._error(side, target)
+                iterations += self._reseed(side, target, tasks)
+                state.stuck_frames = 0
+                if self._error(side, target) < before - 1e-6:
+                    reseeded.add(side)
+                    logger.debug("re-seeded the %s arm: %.3f -> %.3f m", side, before,
+                                 self._error(side, target))
+        hands = {}
+        for side in SIDES:
+            position = self.hand_position(side)
+            target = pursued.get(side)
+            if target is None:
+                hands[side] = HandResult(HandStatus.FREE, 0.0, None, None, position)
+                continue
+            error = float(np.linalg.norm(position - target))
+            if side in reseeded:
+                status = HandStatus.RESEEDED
+            elif error <= self.settings.tolerance_m:
+                status = HandStatus.CLAMPED if clamped[side] else HandStatus.CONVERGED
+            else:
+                status = HandStatus.CLAMPED if clamped[side] else HandStatus.MOVING
+            hands[side] = HandResult(status, error, target.copy(), requested[side], position)
+        self._q_full = self.arms.to_full(self.configuration.q, self._q_full)
+        return IKResult(qpos=self._q_full.copy(), hands=hands, iterations=iterations)

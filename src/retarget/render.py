@@ -1,0 +1,225 @@
+"""Offscreen rendering of the avatar with MuJoCo (EGL by default), to H.264 MP4 and PNG frames.
+
+``MUJOCO_GL`` is set to ``egl`` before MuJoCo is imported when the user has not chosen a backend:
+EGL works without a display, on a GPU or on the CPU (Mesa llvmpipe). Quality settings are explicit
+because shadows, MSAA and reflections cost about 10x on a CPU.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+import numpy.typing as npt  # noqa: E402
+
+from retarget.exceptions import RenderError  # noqa: E402
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """Image size and the quality switches that dominate CPU cost.
+
+    Attributes:
+        width: image width [px].
+        height: image height [px].
+        shadows: shadow mapping (about 10x slower on a CPU).
+        reflections: mirror reflections of reflective materials.
+        skybox: draw the skybox (off: the background colour of the model shows).
+    """
+
+    width: int = 640
+    height: int = 480
+    shadows: bool = False
+    reflections: bool = False
+    skybox: bool = False
+
+    def __post_init__(self) -> None:
+        if self.width < 16 or self.height < 16:
+            raise RenderError(f"image size must be at least 16x16 px; got {self.width}x{self.height}")
+
+
+class AvatarRenderer:
+    """A context-managed offscreen renderer over :class:`mujoco.Renderer`.
+
+    Args:
+        model: the compiled avatar model.
+        settings: image size and quality.
+
+    Raises:
+        RenderError: the size exceeds the model's offscreen buffer (``<visual><global
+            offwidth/offheight>`` in the MJCF) or no OpenGL context can be made.
+    """
+
+    def __init__(self, model: mujoco.MjModel, settings: RenderSettings | None = None) -> None:
+        self.settings = settings or RenderSettings()
+        s = self.settings
+        offwidth, offheight = model.vis.global_.offwidth, model.vis.global_.offheight
+        if s.width > offwidth or s.height > offheight:
+            raise RenderError(
+                f"render size {s.width}x{s.height} exceeds the model's offscreen buffer "
+                f"{offwidth}x{offheight}; raise <visual><global offwidth/offheight> in the MJCF "
+                "(avatar.toml [render]) or render smaller"
+            )
+        self.model = model
+        try:
+            self._renderer = mujoco.Renderer(model, height=s.height, width=s.width)
+        except Exception as err:  # mujoco raises plain Exceptions for GL failures
+            raise RenderError(
+                f"cannot create an OpenGL context with MUJOCO_GL={os.environ.get('MUJOCO_GL')}: "
+                f"{err}"
+            ) from err
+        scene_flags = self._renderer.scene.flags
+        scene_flags[mujoco.mjtRndFlag.mjRND_SHADOW] = s.shadows
+        scene_flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = s.reflections
+        scene_flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = s.skybox
+        self._pixels = np.empty((s.height, s.width, 3), dtype=np.uint8)
+        self._camera_names = [model.camera(i).name for i in range(model.ncam)]
+
+    @property
+    def camera_names(self) -> list[str]:
+        """Names of the model's cameras."""
+        return list(self._camera_names)
+
+    def render(self, data: mujoco.MjData, camera: str = "front") -> npt.NDArray[np.uint8]:
+        """Render one RGB frame of ``data``'s current pose.
+
+        ``data`` must hold up-to-date kinematics (``mj_kinematics`` or ``mj_forward``); lights and
+        cameras are refreshed here with ``mj_camlight``.
+
+        Args:
+            data: the pose to draw.
+            camera: a camera name of the model.
+
+        Returns:
+            (height, width, 3) RGB image; the buffer is reused: copy it to keep it.
+        """
+        if camera not in self._camera_names:
+            raise RenderError(f"unknown camera {camera!r}; cameras in the model: {self._camera_names}")
+        mujoco.mj_camlight(self.model, data)
+        self._renderer.update_scene(data, camera=camera)
+        self._renderer.render(out=self._pixels)
+        return self._pixels
+
+    def close(self) -> None:
+        """Free the GL context."""
+        renderer = getattr(self, "_renderer", None)
+        if renderer is not None:
+            renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> AvatarRenderer:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class Mp4Writer:
+    """Writes RGB frames to an H.264 MP4 (yuv420p, faststart) with imageio-ffmpeg's ffmpeg.
+
+    Browsers play the result. The file is written under a temporary name and renamed on a clean
+    close, so a partly written video never looks complete.
+
+    Args:
+        path: output ``.mp4`` path.
+        fps: frame rate [Hz].
+        size: (width, height) [px]; both must be even for yuv420p.
+    """
+
+    def __init__(self, path: str | Path, *, fps: float, size: tuple[int, int]) -> None:
+        import imageio_ffmpeg
+
+        width, height = size
+        if width % 2 or height % 2:
+            raise RenderError(f"H.264 (yuv420p) needs an even frame size; got {width}x{height}")
+        if fps <= 0:
+            raise RenderError(f"fps must be positive; got {fps}")
+        self.path = Path(path)
+        self._tmp = self.path.with_name(f".{self.path.stem}.partial.mp4")
+        self.size = (width, height)
+        self.frames = 0
+        cmd = [
+            imageio_ffmpeg.get_ffmpeg_exe(),
+            "-y", "-loglevel", "error",
+            "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}", "-r", f"{fps:.6g}",
+            "-i", "-",
+            "-c:v", "libx264", "-preset", "veryfast", "-crf", "20", "-pix_fmt", "yuv420p",
+            "-movflags", "+faststart",
+            str(self._tmp),
+        ]  # fmt: skip
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+        except OSError as err:
+            raise RenderError(f"cannot start ffmpeg to write {self.path}: {err}") from err
+
+    def write(self, frame_rgb: npt.NDArray[np.uint8]) -> None:
+        """Append one (height, width, 3) uint8 RGB frame."""
+        width, height = self.size
+        if frame_rgb.shape != (height, width, 3) or frame_rgb.dtype != np.uint8:
+            raise RenderError(
+                f"frame must be ({height}, {width}, 3) uint8; got {frame_rgb.shape} {frame_rgb.dtype}"
+            )
+        try:
+            assert self._proc.stdin is not None
+            self._proc.stdin.write(np.ascontiguousarray(frame_rgb).tobytes())
+        except BrokenPipeError as err:
+            raise RenderError(f"ffmpeg stopped while writing {self.path}: {self._stderr()}") from err
+        self.frames += 1
+
+    def _stderr(self) -> str:
+        return self._proc.stderr.read().decode(errors="replace").strip() if self._proc.stderr else ""
+
+    def close(self, *, keep: bool = True) -> Path:
+        """Finish the file; with ``keep=False`` (an error happened) the partial file is removed."""
+        if self._proc.stdin is not None and not self._proc.stdin.closed:
+            self._proc.stdin.close()
+        rc = self._proc.wait()
+        if not keep or rc != 0 or self.frames == 0:
+            self._tmp.unlink(missing_ok=True)
+            if keep and rc != 0:
+                raise RenderError(f"ffmpeg failed writing {self.path}: {self._stderr()}")
+            if keep and self.frames == 0:
+                raise RenderError(f"no frames were written to {self.path}")
+            return self.path
+        os.replace(self._tmp, self.path)
+        return self.path
+
+    def __enter__(self) -> Mp4Writer:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close(keep=exc_type is None)
+
+
+def write_png(path: str | Path, frame_rgb: npt.NDArray[np.uint8]) -> Path:
+    """Write one RGB frame as PNG (atomically: temporary name, then rename)."""
+    import cv2  # an image-writing edge: the only place render needs OpenCV
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.partial.png")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(tmp), np.ascontiguousarray(frame_rgb[..., ::-1])):
+        raise RenderError(f"cannot write PNG {path}")
+    os.replace(tmp, path)
+    return path

@@ -1,0 +1,1 @@
+"""tracking: the vision front end (frames in, plain data out)."""

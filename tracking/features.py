@@ -1,0 +1,295 @@
+"""Facial feature points: Harris corners among the face's skin pixels, tracked by pyramidal LK.
+
+Paper, section 4: the skin pixels inside the head box are marked, corners are selected there (Harris),
+and they are tracked from frame to frame with a dissimilarity measure that discards features, for
+example under occlusion. Here the dissimilarity is twofold: the forward-backward error of pyramidal
+Lucas-Kanade (track forward, then back, and compare with the start) and the patch difference LK
+reports (mean absolute grey difference of the matched windows). Corners are re-detected when fewer
+than ``min_features`` survive.
+
+To keep the cost independent of the face size, the tracker works on a grey crop around the head box
+scaled so that the head box is about ``work_face_height_px`` tall (never enlarged). Point positions
+and displacements are reported in full-resolution pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from tracking.box import EMPTY_BOX, Box
+from tracking.exceptions import ConfigError
+
+__all__ = ["FaceFeatureTracker", "FeatureConfig", "FeatureStep"]
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """Corner selection and LK tracking of facial features.
+
+    Attributes:
+        max_features: most corners kept.
+        min_features: re-detect corners when fewer survive.
+        use_harris: Harris corner response (paper) instead of Shi-Tomasi's minimum eigenvalue.
+        harris_k: Harris detector free parameter.
+        quality_level: corners weaker than this fraction of the best one are dropped.
+        min_distance_px: smallest distance between corners [work px].
+        block_size: corner neighbourhood [work px].
+        work_face_height_px: the crop is scaled so the head box is this tall [work px].
+        margin: crop margin around the head box, as a fraction of its size.
+        lk_window_px: LK window side [work px].
+        lk_levels: pyramid levels above the base image.
+        max_fb_error_px: largest forward-backward error of a kept feature [work px].
+        max_patch_error: largest LK patch difference of a kept feature [grey level, 0-255].
+    """
+
+    max_features: int = 40
+    min_features: int = 15
+    use_harris: bool = True
+    harris_k: float = 0.04
+    quality_level: float = 0.01
+    min_distance_px: float = 4.0
+    block_size: int = 5
+    work_face_height_px: int = 100
+    margin: float = 0.25
+    lk_window_px: int = 11
+    lk_levels: int = 2
+    max_fb_error_px: float = 0.6
+    max_patch_error: float = 14.0
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.min_features <= self.max_features:
+            raise ConfigError(
+                f"features: need 1 <= min_features <= max_features, got min_features="
+                f"{self.min_features}, max_features={self.max_features}"
+            )
+        positive = ("harris_k", "quality_level", "min_distance_px", "max_fb_error_px")
+        for name in (*positive, "max_patch_error"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"features.{name} must be > 0, got {getattr(self, name)}")
+        if self.block_size < 3 or self.lk_window_px < 3:
+            raise ConfigError(
+                f"features.block_size and lk_window_px must be >= 3 [work px], got "
+                f"{self.block_size} and {self.lk_window_px}"
+            )
+        if self.work_face_height_px < 16 or not 0 <= self.margin <= 2 or self.lk_levels < 0:
+            raise ConfigError(
+                "features: need work_face_height_px >= 16, 0 <= margin <= 2, lk_levels >= 0; got "
+                f"{self.work_face_height_px}, {self.margin}, {self.lk_levels}"
+            )
+
+
+@dataclass(frozen=True)
+class FeatureStep:
+    """Feature motion between the previous frame and this one (full-resolution pixels).
+
+    Attributes:
+        previous_px: (n, 2) positions (x, y) in the previous frame of the features that survived [px].
+        current_px: (n, 2) positions of the same features in this frame [px].
+    """
+
+    previous_px: npt.NDArray[np.float64]
+    current_px: npt.NDArray[np.float64]
+
+    @property
+    def tracked(self) -> int:
+        """Number of features followed from the previous frame."""
+        return len(self.current_px)
+
+    def median_displacement(self) -> tuple[float, float]:
+        """Median (dx, dy) of the tracked features [px]; (0, 0) when none."""
+        if self.tracked == 0:
+            return (0.0, 0.0)
+        d = np.median(self.current_px - self.previous_px, axis=0)
+        return (float(d[0]), float(d[1]))
+
+
+_EMPTY = np.zeros((0, 2), np.float64)
+
+
+class FaceFeatureTracker:
+    """Selects and follows corner features on the face from frame to frame.
+
+    Args:
+        config: detector and tracker settings.
+    """
+
+    def __init__(self, config: FeatureConfig | None = None) -> None:
+        self.config = config or FeatureConfig()
+        c = self.config
+        self._lk = dict(
+            winSize=(c.lk_window_px, c.lk_window_px),
+            maxLevel=c.lk_levels,
+            criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03),
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all features and the previous crop."""
+        self._crop: npt.NDArray[np.uint8] | None = None
+        self._grey: npt.NDArray[np.uint8] | None = None
+        self._roi = Box(0, 0, 0, 0)
+        self._scale = 1.0
+        self._points = _EMPTY
+
+    @property
+    def points_px(self) -> npt.NDArray[np.float64]:
+        """(n, 2) current feature positions (x, y) [px] (a copy)."""
+        return self._points.copy()
+
+    def track(self, frame_bgr: npt.NDArray[np.uint8]) -> FeatureStep:
+        """Follow the features from the previous frame into this one.
+
+        Args:
+            frame_bgr: (H, W, 3) uint8 BGR frame.
+
+        Returns:
+            The surviving features before and now; they become the current features.
+        """
+        previous, current = _EMPTY, _EMPTY
+        if self._crop is not None and len(self._points) > 0 and not self._roi.is_empty:
+            grey = self._grey_crop(frame_bgr, self._roi, self._scale)
+            previous, current = self._track(grey)
+            self._grey = grey
+        self._points = current
+        return FeatureStep(previous, current)
+
+    def prepare(
+        self,
+        frame_bgr: npt.NDArray[np.uint8],
+        head_box: Box,
+        face_mask: npt.NDArray[np.uint8] | None = None,
+        face_mask_roi: Box = EMPTY_BOX,
+    ) -> int:
+        """Keep this frame's crop around the head box for the next frame; re-detect if needed.
+
+        Features that left the head box are dropped; corners are detected among the face's skin
+        pixels when fewer than ``min_features`` remain.
+
+        Args:
+            frame_bgr: (H, W, 3) uint8 BGR frame (the same as given to :meth:`track`).
+            head_box: the head box in this frame [px].
+            face_mask: uint8 mask of the face's skin pixels over ``face_mask_roi`` (255 = skin);
+                None allows corners anywhere in the head box.
+            face_mask_roi: the box ``face_mask`` covers [px].
+
+        Returns:
+            The number of features held for the next frame.
+        """
+        height, width = frame_bgr.shape[:2]
+        c = self.config
+        roi = head_box.expanded(c.margin * head_box.width, c.margin * head_box.height)
+        roi = roi.clipped(width, height)
+        if roi.is_empty:
+            self.reset()
+            return 0
+        scale = min(1.0, c.work_face_height_px / max(head_box.height, 1))
+        if roi == self._roi and scale == self._scale and self._grey is not None:
+            self._crop = self._grey
+        else:
+            self._crop = self._grey_crop(frame_bgr, roi, scale)
+        self._roi, self._scale = roi, scale
+        self._grey = None
+        self._points = self._points[_inside(self._points, head_box)]
+        if len(self._points) < c.min_features:
+            self._detect(head_box, face_mask, face_mask_roi)
+        return len(self._points)
+
+    def _grey_crop(self, frame: npt.NDArray[np.uint8], roi: Box, scale: float) -> npt.NDArray:
+        view = frame[roi.y0 : roi.y1, roi.x0 : roi.x1]
+        grey = cv2.cvtColor(view, cv2.COLOR_BGR2GRAY)
+        if scale < 1.0:
+            size = (max(int(round(roi.width * scale)), 1), max(int(round(roi.height * scale)), 1))
+            grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
+        return grey
+
+    def _to_work(self, points: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
+        origin = np.array([self._roi.x0, self._roi.y0], np.float64)
+        return ((points - origin) * self._scale - 0.5).astype(np.float32).reshape(-1, 1, 2)
+
+    def _to_full(self, work: npt.NDArray[np.float32]) -> npt.NDArray[np.float64]:
+        origin = np.array([self._roi.x0, self._roi.y0], np.float64)
+        return (work.reshape(-1, 2).astype(np.float64) + 0.5) / self._scale + origin
+
+    def _track(self, grey: npt.NDArray[np.uint8]) -> tuple[npt.NDArray, npt.NDArray]:
+        if grey.shape != self._crop.shape:  # type: ignore[union-attr]
+            return _EMPTY, _EMPTY
+        p0 = self._to_work(self._points)
+        p1, st1, err = cv2.calcOpticalFlowPyrLK(self._crop, grey, p0, None, **self._lk)
+        back, st2, _ = cv2.calcOpticalFlowPyrLK(grey, self._crop, p1, None, **self._lk)
+        fb = np.linalg.norm((back - p0).reshape(-1, 2), axis=1)
+        h, w = grey.shape
+        q = p1.reshape(-1, 2)
+        good = (
+            (st1.ravel() == 1)
+            & (st2.ravel() == 1)
+            & (fb <= self.config.max_fb_error_px)
+            & (err.ravel() <= self.config.max_patch_error)
+            & (q[:, 0] >= 0)
+            & (q[:, 1] >= 0)
+            & (q[:, 0] <= w - 1)
+            & (q[:, 1] <= h - 1)
+        )
+        return self._points[good], self._to_full(p1[good])
+
+    def _detect(
+        self, head_box: Box, face_mask: npt.NDArray[np.uint8] | None, face_mask_roi: Box
+    ) -> None:
+        crop = self._crop
+        if crop is None:
+            return
+        c = self.config
+        mask = np.zeros(crop.shape, np.uint8)
+        inner = head_box.intersection(self._roi)
+        if face_mask is not None and not face_mask_roi.is_empty:
+            full = np.zeros((self._roi.height, self._roi.width), np.uint8)
+            part = face_mask_roi.intersection(inner)
+            if not part.is_empty:
+                full[
+                    part.y0 - self._roi.y0 : part.y1 - self._roi.y0,
+                    part.x0 - self._roi.x0 : part.x1 - self._roi.x0,
+                ] = face_mask[
+                    part.y0 - face_mask_roi.y0 : part.y1 - face_mask_roi.y0,
+                    part.x0 - face_mask_roi.x0 : part.x1 - face_mask_roi.x0,
+                ]
+            mask = cv2.resize(full, (mask.shape[1], mask.shape[0]), interpolation=cv2.INTER_NEAREST)
+            side = max(3, int(round(0.08 * c.work_face_height_px)) | 1)
+            mask = cv2.dilate(mask, np.ones((side, side), np.uint8))
+        else:
+            s = self._scale
+            mask[
+                int((inner.y0 - self._roi.y0) * s) : int((inner.y1 - self._roi.y0) * s),
+                int((inner.x0 - self._roi.x0) * s) : int((inner.x1 - self._roi.x0) * s),
+            ] = 255
+        wanted = c.max_features - len(self._points)
+        if wanted <= 0:
+            return
+        if len(self._points) > 0:
+            for x, y in self._to_work(self._points).reshape(-1, 2):
+                cv2.circle(mask, (int(x), int(y)), int(c.min_distance_px), 0, -1)
+        corners = cv2.goodFeaturesToTrack(
+            crop,
+            maxCorners=wanted,
+            qualityLevel=c.quality_level,
+            minDistance=c.min_distance_px,
+            mask=mask,
+            blockSize=c.block_size,
+            useHarrisDetector=c.use_harris,
+            k=c.harris_k,
+        )
+        if corners is not None and len(corners) > 0:
+            self._points = np.vstack((self._points, self._to_full(corners)))
+
+
+def _inside(points: npt.NDArray[np.float64], box: Box) -> npt.NDArray[np.bool_]:
+    if len(points) == 0:
+        return np.zeros(0, bool)
+    return (
+        (points[:, 0] >= box.x0)
+        & (points[:, 0] < box.x1)
+        & (points[:, 1] >= box.y0)
+        & (points[:, 1] < box.y1)
+    )

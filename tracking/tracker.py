@@ -1,0 +1,541 @@
+"""The tracker: skin blobs to head box, hand points and head turn/nick, frame by frame.
+
+Per frame (paper, sections 3 to 5):
+
+1. Skin segmentation and blob recognition on the sub-sampled image (:mod:`tracking.blobs`).
+2. Not tracking yet: automatic initialisation (:mod:`tracking.initialisation`).
+3. Tracking: the head box is predicted from its motion, its blob is the one most present in it,
+   and its skin region is grown at full resolution inside the grown box. The hands are matched to
+   blobs jointly (:mod:`tracking.association`) and grown inside their blob's box; a bare arm's hand
+   is its far end (:func:`tracking.targets.hand_point`).
+4. Hand touching the face: the hand box's part outside the head box gives the hand's centre of
+   gravity; the head box is then moved by the median feature motion and the head rotation is held.
+5. Two hands in one blob: their pixels are split by the bisector of the two predicted points while
+   the predictions coast at constant velocity (identities follow the motion).
+6. Facial features and equations 1 and 2 give turn and nick (:mod:`tracking.head_motion`).
+7. Loss: an unseen hand is PREDICTED for a few frames, then LOST, and re-acquired from any new hand
+   candidate; a lost head restarts the search.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from tracking.association import HandMatch, HandPrediction, MatchKind, match_hands
+from tracking.blobs import Blob, BlobMap, Region, grow_region, recognise_blobs, subsample_factor
+from tracking.box import Box
+from tracking.config import TrackerConfig
+from tracking.features import FaceFeatureTracker, FeatureStep
+from tracking.frames import check_frame, is_too_small
+from tracking.head_motion import HeadMotion, HeadMotionEstimator
+from tracking.initialisation import FaceConfirmer, find_person, is_hand_candidate
+from tracking.observation import (
+    LOST_HAND,
+    LOST_HEAD,
+    HandObservation,
+    HeadObservation,
+    Observation,
+    TargetState,
+    TrackerStatus,
+)
+from tracking.skin import adapt_to_samples
+from tracking.targets import Track, hand_point, shoulder_point
+
+__all__ = ["FrameDebug", "Tracker"]
+
+logger = logging.getLogger(__name__)
+
+SIDES = ("right", "left")
+_REST = HeadMotion(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
+
+
+@dataclass(frozen=True)
+class FrameDebug:
+    """What the overlay draws besides the observation (arrays are not to be modified).
+
+    Attributes:
+        regions: the full-resolution skin regions grown this frame (head first).
+        features_px: (n, 2) facial feature positions (x, y) in this frame [px].
+        feature_median_px: median of the features (x, y) [px]; NaN when none.
+        blob_map: this frame's blob recognition.
+    """
+
+    regions: tuple[Region, ...]
+    features_px: npt.NDArray[np.float64]
+    feature_median_px: tuple[float, float]
+    blob_map: BlobMap | None
+
+
+class Tracker:
+    """Tracks one person's head and hands in a stream of BGR frames.
+
+    Args:
+        config: all settings; the defaults are the paper's fixed-threshold mode.
+
+    Example:
+        >>> tracker = Tracker()
+        >>> obs = tracker.process(frame_bgr, timestamp_s=0.0)  # doctest: +SKIP
+        >>> obs.right_hand.point_px, obs.turn_deg  # doctest: +SKIP
+    """
+
+    def __init__(self, config: TrackerConfig | None = None) -> None:
+        self.config = config or TrackerConfig()
+        self._features = FaceFeatureTracker(self.config.features)
+        self._head_motion = HeadMotionEstimator(self.config.head_motion)
+        self._confirmer = FaceConfirmer(self.config.init)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything: the next frame is the first of a new stream."""
+        self._frame_index = 0
+        self._size: tuple[int, int] | None = None
+        self._restart()
+
+    @property
+    def status(self) -> TrackerStatus:
+        """SEARCHING or TRACKING."""
+        return TrackerStatus.TRACKING if self._head.active else TrackerStatus.SEARCHING
+
+    @property
+    def debug(self) -> FrameDebug:
+        """Regions and features of the last frame, for :func:`tracking.overlay.draw_overlay`."""
+        return self._debug
+
+    def process(self, frame_bgr: npt.NDArray[np.uint8], timestamp_s: float) -> Observation:
+        """Track one frame.
+
+        Args:
+            frame_bgr: (H, W, 3) uint8 BGR frame; not modified.
+            timestamp_s: time of the frame [s].
+
+        Returns:
+            The :class:`Observation` of this frame.
+
+        Raises:
+            FrameError: the frame is not a (H, W, 3) uint8 array, is empty or is too large.
+        """
+        frame = check_frame(frame_bgr)
+        index = self._frame_index
+        self._frame_index += 1
+        height, width = frame.shape[:2]
+        if self._size != (width, height):
+            if self._size is not None:
+                logger.info("frame size changed from %s to %s: restarting", self._size, (width, height))
+            self._size = (width, height)
+            self._restart()
+        self._debug = FrameDebug((), np.zeros((0, 2)), (math.nan, math.nan), None)
+        self._motion = HeadMotion(
+            self._motion.turn_deg, self._motion.nick_deg, 0.0, 0.0, 0.0, 0.0, False
+        )
+        if is_too_small(frame):
+            self._restart()
+            return Observation(index, float(timestamp_s), frame_size=(width, height))
+        factor = subsample_factor(width, height, self.config.blobs.small_long_side_px)
+        blob_map = recognise_blobs(
+            frame,
+            self._skin,
+            factor=factor,
+            min_area_px=self.config.blobs.min_area_frac * width * height,
+        )
+        self._regions: list[Region] = []
+        self._step = FeatureStep(np.zeros((0, 2)), np.zeros((0, 2)))
+        if self._head.active:
+            self._track(frame, blob_map)
+        else:
+            self._initialise(frame, blob_map)
+        return self._observe(index, float(timestamp_s), blob_map)
+
+    # ----------------------------------------------------------------------------- set-up
+    def _restart(self) -> None:
+        self._head = Track()
+        self._hands = {side: Track() for side in SIDES}
+        self._reported = {side: (math.nan, math.nan) for side in SIDES}
+        self._features.reset()
+        self._head_motion.reset()
+        self._confirmer.reset()
+        self._skin = self.config.skin
+        self._face_mean = (math.nan, math.nan)
+        self._head_size = (0.0, 0.0)
+        self._motion = _REST
+        self._regions = []
+        self._step = FeatureStep(np.zeros((0, 2)), np.zeros((0, 2)))
+        self._debug = FrameDebug((), np.zeros((0, 2)), (math.nan, math.nan), None)
+
+    def _initialise(self, frame: npt.NDArray[np.uint8], blob_map: BlobMap) -> None:
+        area = float(blob_map.frame_width * blob_map.frame_height)
+        person = find_person(blob_map.blobs, area, self.config.init)
+        if person is not None:
+            if self._start_head(frame, blob_map, person.head, min_features=0):
+                for side, blob in (("right", person.right), ("left", person.left)):
+                    if blob is not None:
+                        self._start_hand(frame, blob_map, side, blob)
+                logger.debug("initialised on three blobs")
+            return
+        face = self._confirmer.update(blob_map.blobs, area)
+        if face is not None:
+            needed = self.config.init.face_min_features
+            if self._start_head(frame, blob_map, face, min_features=needed):
+                logger.debug("initialised on a single face blob (hands lost)")
+            else:
+                self._confirmer.reset()
+
+    def _start_head(
+        self, frame: npt.NDArray[np.uint8], blob_map: BlobMap, blob: Blob, *, min_features: int
+    ) -> bool:
+        region = grow_region(
+            frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), self._skin
+        )
+        if region.is_empty:
+            return False
+        box = self._cut_head_box(region.box)
+        mean, area = _mean_in_box(region, box)
+        self._features.reset()
+        count = self._features.prepare(frame, box, region.mask, region.roi)
+        if count < min_features:
+            self._features.reset()
+            return False
+        self._head.start(mean, box, box, area)
+        self._head_size = (float(box.width), float(box.height))
+        self._face_mean = mean
+        self._head_motion.reset()
+        self._regions.append(region)
+        if self.config.adaptive_skin:
+            ycrcb = cv2.cvtColor(frame[region.roi.y0 : region.roi.y1, region.roi.x0 : region.roi.x1], cv2.COLOR_BGR2YCrCb)
+            self._skin = adapt_to_samples(self._skin, ycrcb[region.mask > 0])
+        return True
+
+    def _start_hand(
+        self, frame: npt.NDArray[np.uint8], blob_map: BlobMap, side: str, blob: Blob
+    ) -> None:
+        region = grow_region(
+            frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), self._skin
+        )
+        if region.is_empty:
+            return
+        point, box, area = hand_point(region, self._shoulder(side), self._hand_length())
+        self._hands[side].start(point, box, region.box, area)
+        self._reported[side] = point
+        self._regions.append(region)
+
+    # ----------------------------------------------------------------------------- tracking
+    def _track(self, frame: npt.NDArray[np.uint8], blob_map: BlobMap) -> None:
+        cfg = self.config.motion
+        head = self._head
+        self._step = self._features.track(frame)
+        predicted_head = head.box.shifted(*head.velocity)
+        head_search = head.search_box(cfg.search_margin, 2 * blob_map.factor)
+        counts = _label_counts(blob_map, predicted_head)
+        head_label = int(np.argmax(counts[1:]) + 1) if counts[1:].any() else 0
+        predictions = {
+            side: HandPrediction(
+                track.predicted_point(),
+                track.box.shifted(*track.velocity),
+                track.search_box(cfg.search_margin, 2 * blob_map.factor),
+            )
+            for side, track in self._hands.items()
+            if track.active
+        }
+        matches = match_hands(blob_map, predictions, head_label, predicted_head, head.box.width)
+        hand_labels = {m.blob.label for m in matches.values() if m.blob is not None}
+        contact = any(
+            m.kind is MatchKind.ON_FACE or predictions[s].box.overlaps(predicted_head)
+            for s, m in matches.items()
+        )
+        if not self._track_head(frame, blob_map, counts, head_label, hand_labels, head_search, contact):
+            return
+        shared = [s for s, m in matches.items() if m.kind is MatchKind.SHARED]
+        if len(shared) == 2:
+            self._track_shared_hands(frame, blob_map, matches["right"].blob)  # type: ignore[arg-type]
+        for side, match in matches.items():
+            if side not in shared:
+                self._track_hand(frame, blob_map, side, match, head_label)
+        self._reacquire(frame, blob_map, hand_labels | {head_label})
+
+    def _track_head(
+        self,
+        frame: npt.NDArray[np.uint8],
+        blob_map: BlobMap,
+        counts: npt.NDArray[np.int64],
+        head_label: int,
+        hand_labels: set[int],
+        search: Box,
+        contact: bool,
+    ) -> bool:
+        cfg = self.config.motion
+        head = self._head
+        labels = [head_label] if head_label else []
+        areas = np.bincount(blob_map.labels.ravel(), minlength=len(counts))
+        for label in np.nonzero(counts)[0]:
+            if label and label != head_label and label not in hand_labels:
+                if counts[label] >= 0.5 * areas[label]:
+                    labels.append(int(label))
+        region = grow_region(frame, blob_map, labels, search, self._skin)
+        if region.area_px < cfg.min_head_area_fraction * head.ref_area_px:
+            head.missed += 1
+            if head.missed > cfg.head_max_predicted_frames:
+                logger.debug("head lost: searching again")
+                self._restart()
+                return False
+            head.coast(cfg.predicted_velocity_decay, state=TargetState.PREDICTED, confidence=0.3)
+            self._motion = self._head_motion.hold()
+            self._features.prepare(frame, head.box)
+            for track in self._hands.values():
+                if track.active:
+                    track.coast(cfg.predicted_velocity_decay, state=TargetState.PREDICTED, confidence=0.2)
+            return False
+        head.missed = 0
+        self._regions.append(region)
+        alpha = cfg.velocity_smoothing
+        if contact:
+            dx, dy = self._step.median_displacement()
+            if self._step.tracked < self.config.head_motion.min_features:
+                dx, dy = 0.0, 0.0
+            box = head.box.shifted(dx, dy)
+            mean = (self._face_mean[0] + dx, self._face_mean[1] + dy)
+            head.measure(mean, box, box, state=TargetState.OCCLUDED, confidence=0.7, alpha=alpha)
+            self._motion = self._head_motion.hold()
+            mask = region.mask.copy()
+            for track in self._hands.values():
+                if track.active:
+                    _clear_box(mask, region.roi, track.box)
+            self._features.prepare(frame, box, mask, region.roi)
+        else:
+            box = self._cut_head_box(region.box, smooth=True)
+            mean, area = _mean_in_box(region, box)
+            previous_mean = self._face_mean
+            head.measure(mean, box, box, state=TargetState.TRACKED, confidence=1.0, alpha=alpha)
+            head.ref_area_px = 0.9 * head.ref_area_px + 0.1 * area
+            self._motion = self._head_motion.update(self._step, previous_mean, mean, box.width)
+            self._features.prepare(frame, box, region.mask, region.roi)
+        self._face_mean = (float(head.point[0]), float(head.point[1]))
+        return True
+
+    def _track_hand(
+        self,
+        frame: npt.NDArray[np.uint8],
+        blob_map: BlobMap,
+        side: str,
+        match: HandMatch,
+        head_label: int,
+    ) -> None:
+        cfg = self.config.motion
+        track = self._hands[side]
+        decay = cfg.predicted_velocity_decay
+        if match.kind is MatchKind.OWN and match.blob is not None:
+            roi = match.blob.box.expanded(blob_map.factor)
+            region = grow_region(frame, blob_map, [match.blob.label], roi, self._skin)
+            if not region.is_empty:
+                point, box, area = hand_point(region, self._shoulder(side), self._hand_length())
+                track.measure(
+                    point,
+                    box,
+                    region.box,
+                    state=TargetState.TRACKED,
+                    confidence=min(1.0, area / max(track.ref_area_px, 1.0)),
+                    alpha=cfg.velocity_smoothing,
+                )
+                track.missed = 0
+                track.ref_area_px = 0.8 * track.ref_area_px + 0.2 * area
+                self._reported[side] = point
+                self._regions.append(region)
+                return
+        if match.kind is MatchKind.ON_FACE:
+            track.missed += 1
+            if track.missed > cfg.max_occluded_frames:
+                track.lose()
+                return
+            roi = track.box.shifted(*track.velocity).scaled(1.2)
+            region = grow_region(
+                frame, blob_map, [head_label], roi, self._skin, exclude=[self._head.box]
+            )
+            visible = region.area_px / max(track.ref_area_px, 1.0)
+            if visible >= cfg.min_visible_fraction:
+                dx, dy = np.asarray(region.centroid) - track.point
+                track.velocity *= decay
+                track.measure(
+                    region.centroid,
+                    track.box.shifted(dx, dy),
+                    track.region_box.shifted(dx, dy),
+                    state=TargetState.OCCLUDED,
+                    confidence=0.3 + 0.4 * min(1.0, visible),
+                    alpha=None,
+                )
+                self._regions.append(region)
+            else:
+                track.coast(decay, state=TargetState.OCCLUDED, confidence=0.2)
+            self._reported[side] = (float(track.point[0]), float(track.point[1]))
+            return
+        track.missed += 1
+        if track.missed > cfg.max_predicted_frames:
+            track.lose()
+            self._reported[side] = (math.nan, math.nan)
+            return
+        track.coast(decay, state=TargetState.PREDICTED, confidence=0.5 * decay**track.missed)
+        self._reported[side] = (float(track.point[0]), float(track.point[1]))
+
+    def _track_shared_hands(
+        self, frame: npt.NDArray[np.uint8], blob_map: BlobMap, blob: Blob
+    ) -> None:
+        cfg = self.config.motion
+        roi = blob.box.expanded(blob_map.factor)
+        region = grow_region(frame, blob_map, [blob.label], roi, self._skin)
+        right, left = self._hands["right"], self._hands["left"]
+        for track in (right, left):
+            track.missed += 1
+            p = track.point + track.velocity
+            clamped = np.clip(p, [blob.box.x0, blob.box.y0], [blob.box.x1 - 1, blob.box.y1 - 1])
+            track.velocity[clamped != p] = 0.0
+            track.box = track.box.shifted(*(clamped - track.point))
+            track.region_box = track.region_box.shifted(*(clamped - track.point))
+            track.point = clamped
+            track.state, track.confidence = TargetState.OCCLUDED, 0.5
+        if region.is_empty:
+            for side in SIDES:
+                self._reported[side] = (float(self._hands[side].point[0]), float(self._hands[side].point[1]))
+            return
+        self._regions.append(region)
+        points = region.points()
+        normal = left.point - right.point
+        if not np.any(normal):
+            normal = np.array([1.0, 0.0])
+        on_left = (points - (right.point + left.point) / 2.0) @ normal > 0
+        for side, sel in (("right", ~on_left), ("left", on_left)):
+            track = self._hands[side]
+            if sel.any():
+                p = points[sel].mean(axis=0)
+                self._reported[side] = (float(p[0]), float(p[1]))
+            else:
+                self._reported[side] = (float(track.point[0]), float(track.point[1]))
+            if track.missed > cfg.max_occluded_frames:
+                track.lose()
+                self._reported[side] = (math.nan, math.nan)
+
+    def _reacquire(self, frame: npt.NDArray[np.uint8], blob_map: BlobMap, used: set[int]) -> None:
+        lost = [side for side in SIDES if not self._hands[side].active]
+        if not lost or not self._head.active:
+            return
+        head = self._head
+        searches = [
+            t.search_box(self.config.motion.search_margin, 2 * blob_map.factor)
+            for t in self._hands.values()
+            if t.active
+        ]
+        candidates = [
+            b
+            for b in blob_map.blobs
+            if b.label not in used
+            and is_hand_candidate(b, head.box, head.ref_area_px, self.config.init)
+            and not any(b.box.overlaps(s) for s in searches)
+        ]
+        if not candidates:
+            return
+        candidates = sorted(candidates, key=lambda b: -b.area_px)[: len(lost)]
+        if len(lost) == 2:
+            if len(candidates) == 2:
+                pair = sorted(candidates, key=lambda b: b.centroid[0])
+                assigned = {"right": pair[0], "left": pair[1]}
+            else:
+                blob = candidates[0]
+                assigned = {"right" if blob.centroid[0] < head.point[0] else "left": blob}
+        else:
+            side = lost[0]
+            other = self._hands["left" if side == "right" else "right"]
+            blob = candidates[0]
+            ok = blob.centroid[0] < other.point[0] if side == "right" else blob.centroid[0] > other.point[0]
+            assigned = {side: blob} if ok else {}
+        for side, blob in assigned.items():
+            self._start_hand(frame, blob_map, side, blob)
+
+    # ----------------------------------------------------------------------------- helpers
+    def _hand_length(self) -> float:
+        return self.config.motion.hand_length * max(self._head.box.width, 1)
+
+    def _shoulder(self, side: str) -> tuple[float, float]:
+        center = (float(self._head.point[0]), float(self._head.point[1]))
+        return shoulder_point(center, self._head.box.width, side, self.config.motion)
+
+    def _cut_head_box(self, box: Box, *, smooth: bool = False) -> Box:
+        cfg = self.config.motion
+        width, height = float(box.width), float(box.height)
+        height = min(height, cfg.head_max_aspect * width)
+        if smooth and self._head_size[0] > 0:
+            s = cfg.head_size_smoothing
+            width = (1 - s) * self._head_size[0] + s * width
+            height = (1 - s) * self._head_size[1] + s * height
+        self._head_size = (width, height)
+        cx = (box.x0 + box.x1) / 2.0
+        return Box.from_center(cx, box.y0 + height / 2.0, width, height)
+
+    def _observe(self, index: int, timestamp_s: float, blob_map: BlobMap) -> Observation:
+        size = (blob_map.frame_width, blob_map.frame_height)
+        features = self._step.current_px
+        median = tuple(np.median(features, axis=0)) if len(features) else (math.nan, math.nan)
+        self._debug = FrameDebug(tuple(self._regions), features, median, blob_map)  # type: ignore[arg-type]
+        if not self._head.active:
+            return Observation(index, timestamp_s, frame_size=size)
+        head = self._head
+        hands = {}
+        for side in SIDES:
+            track = self._hands[side]
+            if track.active:
+                hands[side] = HandObservation(
+                    self._reported[side], track.box, round(track.confidence, 3), track.state
+                )
+            else:
+                hands[side] = LOST_HAND
+        head_obs = (
+            HeadObservation(head.box, (float(head.point[0]), float(head.point[1])), head.state)
+            if head.active
+            else LOST_HEAD
+        )
+        m = self._motion
+        return Observation(
+            frame_index=index,
+            timestamp_s=timestamp_s,
+            status=TrackerStatus.TRACKING,
+            head=head_obs,
+            right_hand=hands["right"],
+            left_hand=hands["left"],
+            turn_deg=m.turn_deg,
+            nick_deg=m.nick_deg,
+            turn_rate_deg=m.turn_rate_deg,
+            nick_rate_deg=m.nick_rate_deg,
+            num_features=self._step.tracked,
+            frame_size=size,
+        )
+
+
+def _label_counts(blob_map: BlobMap, box: Box) -> npt.NDArray[np.int64]:
+    f = blob_map.factor
+    h, w = blob_map.labels.shape
+    x0, y0 = min(max(box.x0 // f, 0), w), min(max(box.y0 // f, 0), h)
+    x1, y1 = min(max(-(-box.x1 // f), 0), w), min(max(-(-box.y1 // f), 0), h)
+    cells = blob_map.labels[y0:y1, x0:x1]
+    return np.bincount(cells.ravel(), minlength=int(blob_map.labels.max()) + 1)
+
+
+def _mean_in_box(region: Region, box: Box) -> tuple[tuple[float, float], float]:
+    cut = box.intersection(region.roi)
+    if cut.is_empty:
+        return region.centroid, region.area_px
+    sub = region.mask[cut.y0 - region.roi.y0 : cut.y1 - region.roi.y0, cut.x0 - region.roi.x0 : cut.x1 - region.roi.x0]
+    m = cv2.moments(sub, binaryImage=True)
+    if m["m00"] <= 0:
+        return region.centroid, region.area_px
+    return (
+        (float(m["m10"] / m["m00"] + cut.x0 + 0.5), float(m["m01"] / m["m00"] + cut.y0 + 0.5)),
+        float(m["m00"]),
+    )
+
+
+def _clear_box(mask: npt.NDArray[np.uint8], roi: Box, box: Box) -> None:
+    cut = box.intersection(roi)
+    if not cut.is_empty:
+        mask[cut.y0 - roi.y0 : cut.y1 - roi.y0, cut.x0 - roi.x0 : cut.x1 - roi.x0] = 0
+
