@@ -144,7 +144,7 @@
               <joint name="r_shoulder_flexion" type="hinge" axis="-1 0 0" range="-50 180" limited="true"/>
               <joint name="r_shoulder_abduct" type="hinge" axis="0 -1 0" range="-180 30" limited="true"/>
               <joint name="r_shoulder_twisting" type="hinge" axis="0 0 -1" range="-70 90" limited="true"/>
-              <geom name="r_upperarm" type="capsule" size="0.0385" fromto="0 0 -0.0175 0 0 -0.2905" material="shirt" contype="2" conaffinity="1"/>
+              <geom name="r_upperarm" type="capsule" size="0.0385" fromto="0 0 -0.0175 0 0 -0.2905" material="shirt"/>
               <body name="r_forearm" pos="0 0 -0.3255">
                 <joint name="r_elbow_flexion" type="hinge" axis="-1 0 0" range="0 145" limited="true"/>
                 <joint name="r_elbow_twisting" type="hinge" axis="0 0 -1" range="-85 90" limited="true"/>
@@ -168,7 +168,7 @@
               <joint name="l_shoulder_flexion" type="hinge" axis="-1 0 0" range="-50 180" limited="true"/>
               <joint name="l_shoulder_abduct" type="hinge" axis="0 -1 0" range="-30 180" limited="true"/>
               <joint name="l_shoulder_twisting" type="hinge" axis="0 0 -1" range="-90 70" limited="true"/>
-              <geom name="l_upperarm" type="capsule" size="0.0385" fromto="0 0 -0.0175 0 0 -0.2905" material="shirt" contype="2" conaffinity="1"/>
+              <geom name="l_upperarm" type="capsule" size="0.0385" fromto="0 0 -0.0175 0 0 -0.2905" material="shirt"/>
               <body name="l_forearm" pos="0 0 -0.3255">
                 <joint name="l_elbow_flexion" type="hinge" axis="-1 0 0" range="0 145" limited="true"/>
                 <joint name="l_elbow_twisting" type="hinge" axis="0 0 -1" range="-90 85" limited="true"/>

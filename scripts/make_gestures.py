@@ -70,15 +70,20 @@ def render_keyframes(keys: list[tuple[float, dict[str, float]]]) -> np.ndarray:
     return poses
 
 
-def main() -> None:
-    """Write every gesture."""
+def main(argv: list[str] | None = None) -> None:
+    """Write every gesture (into ``--out``, default the package's gestures folder)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=OUT)
+    out = parser.parse_args(argv).out
     avatar = load_avatar()
-    OUT.mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
     for name, keys in {"greeting": GREETING}.items():
         poses = render_keyframes(keys)
         bap, fap = poses_to_animations(avatar, poses, fps=FPS, name=name)
-        print(write_bap(bap, OUT / f"{name}.bap", version="3.2"))
-        print(write_fap(fap, OUT / f"{name}.fap"))
+        print(write_bap(bap, out / f"{name}.bap", version="3.2"))
+        print(write_fap(fap, out / f"{name}.fap"))
 
 
 if __name__ == "__main__":

@@ -1,1 +1,100 @@
-"""tracking: the vision front end (frames in, plain data out)."""
+"""tracking: the vision front end (frames in, plain data out).
+
+Sections 3 to 5 of Schreer et al., "Real-Time Avatar Animation Steered by Live Body Motion":
+fixed U,V skin-colour thresholds, blob recognition on a sub-sampled image, region growing inside
+bounding boxes, automatic initialisation, the hand-touching-face rule, Harris features tracked with a
+dissimilarity check, and head turn/nick from equations 1 and 2 with a drift pull-back.
+
+Typical use::
+
+    from tracking import track_video, write_tracks_csv
+    observations = track_video("clip.mp4")
+    write_tracks_csv("tracks.csv", observations)
+
+or frame by frame with :class:`Tracker` (``process(frame_bgr, timestamp_s) -> Observation``).
+This package depends on OpenCV and numpy only; it never imports MuJoCo.
+"""
+
+from __future__ import annotations
+
+from tracking.blobs import Blob, BlobMap, Region, grow_region, recognise_blobs
+from tracking.box import EMPTY_BOX, Box
+from tracking.config import BlobConfig, TrackerConfig
+from tracking.exceptions import (
+    ConfigError,
+    FrameError,
+    TrackingError,
+    TracksFormatError,
+    VideoSourceError,
+)
+from tracking.features import FaceFeatureTracker, FeatureConfig, FeatureStep
+from tracking.head_motion import HeadMotion, HeadMotionConfig, HeadMotionEstimator
+from tracking.initialisation import InitConfig
+from tracking.observation import (
+    HandObservation,
+    HeadObservation,
+    Observation,
+    TargetState,
+    TrackerStatus,
+)
+from tracking.overlay import draw_overlay
+from tracking.skin import SkinConfig, adapt_to_samples, skin_mask
+from tracking.sources import (
+    CameraSource,
+    Frame,
+    ImageFolderSource,
+    VideoFileSource,
+    VideoSource,
+    open_source,
+)
+from tracking.targets import MotionConfig
+from tracking.track_video import track_video
+from tracking.tracker import FrameDebug, Tracker
+from tracking.tracks_csv import TRACKS_HEADER, TrackRow, read_tracks_csv, write_tracks_csv
+
+__all__ = [
+    "EMPTY_BOX",
+    "TRACKS_HEADER",
+    "Blob",
+    "BlobConfig",
+    "BlobMap",
+    "Box",
+    "CameraSource",
+    "ConfigError",
+    "FaceFeatureTracker",
+    "FeatureConfig",
+    "FeatureStep",
+    "Frame",
+    "FrameDebug",
+    "FrameError",
+    "HandObservation",
+    "HeadMotion",
+    "HeadMotionConfig",
+    "HeadMotionEstimator",
+    "HeadObservation",
+    "ImageFolderSource",
+    "InitConfig",
+    "MotionConfig",
+    "Observation",
+    "Region",
+    "SkinConfig",
+    "TargetState",
+    "TrackRow",
+    "Tracker",
+    "TrackerConfig",
+    "TrackerStatus",
+    "TrackingError",
+    "TracksFormatError",
+    "VideoFileSource",
+    "VideoSource",
+    "VideoSourceError",
+    "adapt_to_samples",
+    "draw_overlay",
+    "grow_region",
+    "open_source",
+    "read_tracks_csv",
+    "recognise_blobs",
+    "skin_mask",
+    "track_video",
+    "write_tracks_csv",
+]

@@ -99,7 +99,9 @@ def match_hands(
             if blob.label == head_label or not blob.box.overlaps(pred.search):
                 continue
             cx, cy = blob.centroid
-            cost = (blob.box.distance_to(px, py) + 0.1 * ((cx - px) ** 2 + (cy - py) ** 2) ** 0.5) / scale
+            cost = (
+                blob.box.distance_to(px, py) + 0.1 * ((cx - px) ** 2 + (cy - py) ** 2) ** 0.5
+            ) / scale
             opts.append((cost, blob))
         options[side] = opts
     sides = list(options)

@@ -3,6 +3,8 @@
 Paper, section 3: "a blob recognition identifies the hands and the head in the sub-sampled image.
 Based on this information, a region growing approach segments the complete skin-colour region".
 
+Coordinates follow OpenCV: pixel ``(row i, column j)`` has its centre at ``x = j, y = i`` [px].
+
 - :func:`recognise_blobs` sub-samples the frame by an integer factor ``f`` (cell ``(i, j)`` of the
   small image covers full-resolution pixels ``[j f, (j + 1) f) x [i f, (i + 1) f)`` and is sampled
   at its centre), segments skin there, cleans the mask and labels its connected components.
@@ -77,15 +79,16 @@ class BlobMap:
     labels: npt.NDArray[np.int32]
     blobs: tuple[Blob, ...]
 
-    def seed_mask(self, labels: Sequence[int], roi: Box) -> npt.NDArray[np.uint8]:
-        """Full-resolution mask over ``roi`` of the cells of the given blobs, dilated by one cell.
+    def seed_mask(self, labels: Sequence[int], roi: Box, stride: int = 1) -> npt.NDArray[np.uint8]:
+        """Mask over ``roi`` of the cells of the given blobs, dilated by one cell.
 
         Args:
             labels: blob labels to include.
             roi: region, inside the frame [px].
+            stride: the mask samples every ``stride``-th full-resolution row and column of ``roi``.
 
         Returns:
-            (roi.height, roi.width) uint8 mask, 255 inside the (dilated) blobs.
+            (ceil(roi.height / stride), ceil(roi.width / stride)) uint8 mask, 255 inside the blobs.
         """
         f = self.factor
         sx0, sy0 = max(roi.x0 // f - 1, 0), max(roi.y0 // f - 1, 0)
@@ -96,15 +99,21 @@ class BlobMap:
             sel = (cells == labels[0]).astype(np.uint8)
         else:
             sel = np.isin(cells, np.asarray(labels)).astype(np.uint8)
-        sel = cv2.dilate(sel, _DILATE_3x3)
-        big = cv2.resize(
-            sel, (sel.shape[1] * f, sel.shape[0] * f), interpolation=cv2.INTER_NEAREST
-        )
-        ox, oy = roi.x0 - sx0 * f, roi.y0 - sy0 * f
-        out = np.zeros((roi.height, roi.width), np.uint8)
-        part = big[oy : oy + roi.height, ox : ox + roi.width]
-        out[: part.shape[0], : part.shape[1]] = part * np.uint8(255)
-        return out
+        sel = cv2.dilate(sel, _DILATE_3x3) * np.uint8(255)
+        if stride == 1:
+            big = cv2.resize(
+                sel, (sel.shape[1] * f, sel.shape[0] * f), interpolation=cv2.INTER_NEAREST
+            )
+            ox, oy = roi.x0 - sx0 * f, roi.y0 - sy0 * f
+            out = np.zeros((roi.height, roi.width), np.uint8)
+            part = big[oy : oy + roi.height, ox : ox + roi.width]
+            out[: part.shape[0], : part.shape[1]] = part
+            return out
+        rows = np.arange(roi.y0, roi.y1, stride) // f - sy0
+        cols = np.arange(roi.x0, roi.x1, stride) // f - sx0
+        rows = np.clip(rows, 0, sel.shape[0] - 1)
+        cols = np.clip(cols, 0, sel.shape[1] - 1)
+        return np.ascontiguousarray(sel[np.ix_(rows, cols)])
 
 
 def recognise_blobs(
@@ -132,20 +141,22 @@ def recognise_blobs(
     else:
         small = frame_bgr
     mask = clean_mask(skin_mask(small, config), config)
-    count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    count, labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
+        mask, connectivity=8, ltype=cv2.CV_32S, ccltype=cv2.CCL_GRANA
+    )
     cell = float(factor * factor)
+    half = (factor - 1) / 2.0
+    keep = np.nonzero(stats[1:, cv2.CC_STAT_AREA] * cell >= min_area_px)[0] + 1
     blobs = []
-    for label in range(1, count):
-        x, y, w, h, area = (int(v) for v in stats[label])
-        if area * cell < min_area_px:
-            continue
-        cx, cy = centroids[label]
+    for label in keep.tolist():
+        x, y, w, h, area = stats[label].tolist()
+        cx, cy = centroids[label].tolist()
         blobs.append(
             Blob(
                 label=label,
                 box=Box(x * factor, y * factor, (x + w) * factor, (y + h) * factor),
                 area_px=area * cell,
-                centroid=((cx + 0.5) * factor, (cy + 0.5) * factor),
+                centroid=(cx * factor + half, cy * factor + half),
                 fill=area / float(w * h),
             )
         )
@@ -157,36 +168,97 @@ def recognise_blobs(
 class Region:
     """Skin pixels of one target grown at full resolution inside a box.
 
+    Large boxes are sampled every ``stride``-th row and column, so that the cost stays bounded for
+    close-up faces and huge frames; ``mask`` cell ``(i, j)`` is the full-resolution pixel
+    ``(roi.x0 + j * stride, roi.y0 + i * stride)``.
+
     Attributes:
         roi: the box that was searched [px].
-        mask: (roi.height, roi.width) uint8 mask, 255 = pixel of this region (not to be modified).
-        area_px: number of pixels [px^2].
+        mask: (ceil(roi.height / stride), ceil(roi.width / stride)) uint8 mask, 255 = pixel of this
+            region (not to be modified).
+        stride: sampling step of ``mask`` [px].
+        area_px: area [px^2] (full resolution).
         centroid: mean pixel position (x, y) [px]; NaN when empty.
-        box: tight bounding box of the pixels [px]; ``EMPTY_BOX`` when empty.
+        box: bounding box of the pixels [px]; ``EMPTY_BOX`` when empty.
     """
 
     roi: Box
     mask: npt.NDArray[np.uint8]
+    stride: int
     area_px: float
     centroid: tuple[float, float]
     box: Box
+
+    @classmethod
+    def from_mask(cls, roi: Box, mask: npt.NDArray[np.uint8], stride: int = 1) -> Region:
+        """Measure a mask sampled over ``roi`` every ``stride`` px."""
+        if mask.size == 0:
+            return cls(roi, mask, stride, 0.0, _NAN2, EMPTY_BOX)
+        cols = cv2.reduce(mask, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()
+        total = int(cols.sum())
+        if total <= 0:
+            return cls(roi, mask, stride, 0.0, _NAN2, EMPTY_BOX)
+        rows = cv2.reduce(mask, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()
+        cx = float(cols @ np.arange(len(cols))) / total * stride + roi.x0
+        cy = float(rows @ np.arange(len(rows))) / total * stride + roi.y0
+        used_cols, used_rows = np.flatnonzero(cols), np.flatnonzero(rows)
+        box = Box(
+            roi.x0 + int(used_cols[0]) * stride,
+            roi.y0 + int(used_rows[0]) * stride,
+            min(roi.x0 + (int(used_cols[-1]) + 1) * stride, roi.x1),
+            min(roi.y0 + (int(used_rows[-1]) + 1) * stride, roi.y1),
+        )
+        count = total / 255.0
+        return cls(roi, mask, stride, count * stride * stride, (cx, cy), box)
 
     @property
     def is_empty(self) -> bool:
         """True when no pixel was found."""
         return self.area_px <= 0
 
+    def _cells(self, box: Box) -> tuple[slice, slice]:
+        s = self.stride
+        cut = box.intersection(self.roi)
+        if cut.is_empty:
+            return slice(0, 0), slice(0, 0)
+        rows = slice(-(-(cut.y0 - self.roi.y0) // s), -(-(cut.y1 - self.roi.y0) // s))
+        cols = slice(-(-(cut.x0 - self.roi.x0) // s), -(-(cut.x1 - self.roi.x0) // s))
+        return rows, cols
+
+    def within(self, box: Box) -> Region:
+        """The part of the region inside ``box``."""
+        rows, cols = self._cells(box)
+        mask = np.zeros_like(self.mask)
+        mask[rows, cols] = self.mask[rows, cols]
+        return Region.from_mask(self.roi, mask, self.stride)
+
+    def without(self, boxes: Sequence[Box]) -> Region:
+        """The part of the region outside all ``boxes``."""
+        mask = self.mask.copy()
+        for box in boxes:
+            rows, cols = self._cells(box)
+            mask[rows, cols] = 0
+        return Region.from_mask(self.roi, mask, self.stride)
+
+    def full_mask(self) -> npt.NDArray[np.uint8]:
+        """(roi.height, roi.width) uint8 mask at full resolution (nearest-neighbour upsampled)."""
+        if self.stride == 1:
+            return self.mask
+        big = np.repeat(np.repeat(self.mask, self.stride, axis=0), self.stride, axis=1)
+        return np.ascontiguousarray(big[: self.roi.height, : self.roi.width])
+
     def points(self, max_points: int = 1500) -> npt.NDArray[np.float64]:
         """(n, 2) pixel centres (x, y) [px] of the region on a regular grid of at most ~max_points.
 
-        The mask is sampled every ``s``-th row and column (``s`` chosen from the area), which keeps
+        The mask is sampled again every ``k``-th cell (``k`` chosen from the area), which keeps
         the cost bounded for large regions (whole arms, huge frames) at a sub-pixel cost in accuracy.
         """
-        stride = max(1, int(np.sqrt(self.area_px / max(max_points, 1))))
-        ys, xs = np.nonzero(self.mask[::stride, ::stride])
-        off = (stride - 1) / 2.0 + 0.5
+        cells = self.area_px / (self.stride * self.stride)
+        k = max(1, int(np.sqrt(cells / max(max_points, 1))))
+        ys, xs = np.nonzero(self.mask[::k, ::k])
+        step = k * self.stride
         return np.column_stack(
-            (xs * stride + self.roi.x0 + off, ys * stride + self.roi.y0 + off)
+            (xs * step + self.roi.x0, ys * step + self.roi.y0)
         ).astype(np.float64)
 
 
@@ -198,6 +270,7 @@ def grow_region(
     config: SkinConfig,
     *,
     exclude: Sequence[Box] = (),
+    max_side_px: int = 160,
 ) -> Region:
     """Full-resolution skin pixels inside ``roi`` that belong to the given sub-sampled blobs.
 
@@ -209,29 +282,21 @@ def grow_region(
         config: skin thresholds.
         exclude: boxes whose pixels are left out (the paper's rule for a hand touching the face:
             only the part of the hand box outside the head box counts).
+        max_side_px: boxes whose shorter side is longer than this are sampled with a stride so
+            that it becomes about this long [px].
 
     Returns:
         The :class:`Region` (empty when nothing was found).
     """
     roi = roi.clipped(blob_map.frame_width, blob_map.frame_height)
     if roi.is_empty or not labels:
-        return Region(roi, np.zeros((roi.height, roi.width), np.uint8), 0.0, _NAN2, EMPTY_BOX)
-    view = frame_bgr[roi.y0 : roi.y1, roi.x0 : roi.x1]
+        return Region(roi, np.zeros((0, 0), np.uint8), 1, 0.0, _NAN2, EMPTY_BOX)
+    stride = max(1, -(-min(roi.width, roi.height) // max(max_side_px, 1)))
+    view = frame_bgr[roi.y0 : roi.y1 : stride, roi.x0 : roi.x1 : stride]
     mask = skin_mask(view, config)
-    cv2.bitwise_and(mask, blob_map.seed_mask(labels, roi), dst=mask)
-    for box in exclude:
-        cut = box.intersection(roi)
-        if not cut.is_empty:
-            mask[cut.y0 - roi.y0 : cut.y1 - roi.y0, cut.x0 - roi.x0 : cut.x1 - roi.x0] = 0
-    moments = cv2.moments(mask, binaryImage=True)
-    area = float(moments["m00"])
-    if area <= 0:
-        return Region(roi, mask, 0.0, _NAN2, EMPTY_BOX)
-    cx = moments["m10"] / area + roi.x0 + 0.5
-    cy = moments["m01"] / area + roi.y0 + 0.5
-    x, y, w, h = cv2.boundingRect(mask)
-    tight = Box(roi.x0 + x, roi.y0 + y, roi.x0 + x + w, roi.y0 + y + h)
-    return Region(roi, mask, area, (float(cx), float(cy)), tight)
+    cv2.bitwise_and(mask, blob_map.seed_mask(labels, roi, stride), dst=mask)
+    region = Region.from_mask(roi, mask, stride)
+    return region.without(exclude) if exclude else region
 
 
 _NAN2 = (float("nan"), float("nan"))

@@ -11,7 +11,8 @@ __all__ = ["EMPTY_BOX", "Box"]
 class Box:
     """A half-open pixel rectangle ``[x0, x1) x [y0, y1)`` in full-resolution image coordinates.
 
-    x grows to the right and y downwards, origin at the top-left pixel corner [px]. An empty box
+    x grows to the right and y downwards; pixel (row i, column j) has its centre at (j, i) and
+    belongs to the box when ``x0 <= j < x1`` and ``y0 <= i < y1`` [px]. An empty box
     (``x1 <= x0`` or ``y1 <= y0``) stands for "no box"; ``EMPTY_BOX`` is the canonical one.
 
     Attributes:

@@ -20,7 +20,8 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from tracking.box import EMPTY_BOX, Box
+from tracking.blobs import Region
+from tracking.box import Box
 from tracking.exceptions import ConfigError
 
 __all__ = ["FaceFeatureTracker", "FeatureConfig", "FeatureStep"]
@@ -55,7 +56,7 @@ class FeatureConfig:
     block_size: int = 5
     work_face_height_px: int = 100
     margin: float = 0.25
-    lk_window_px: int = 11
+    lk_window_px: int = 9
     lk_levels: int = 2
     max_fb_error_px: float = 0.6
     max_patch_error: float = 14.0
@@ -123,7 +124,7 @@ class FaceFeatureTracker:
         self._lk = dict(
             winSize=(c.lk_window_px, c.lk_window_px),
             maxLevel=c.lk_levels,
-            criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03),
+            criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 15, 0.03),
         )
         self.reset()
 
@@ -150,6 +151,7 @@ class FaceFeatureTracker:
             The surviving features before and now; they become the current features.
         """
         previous, current = _EMPTY, _EMPTY
+        self._grey = None
         if self._crop is not None and len(self._points) > 0 and not self._roi.is_empty:
             grey = self._grey_crop(frame_bgr, self._roi, self._scale)
             previous, current = self._track(grey)
@@ -161,61 +163,68 @@ class FaceFeatureTracker:
         self,
         frame_bgr: npt.NDArray[np.uint8],
         head_box: Box,
-        face_mask: npt.NDArray[np.uint8] | None = None,
-        face_mask_roi: Box = EMPTY_BOX,
+        face: Region | None = None,
     ) -> int:
         """Keep this frame's crop around the head box for the next frame; re-detect if needed.
 
         Features that left the head box are dropped; corners are detected among the face's skin
-        pixels when fewer than ``min_features`` remain.
+        pixels when fewer than ``min_features`` remain. The crop of the previous call is kept while
+        the head box stays well inside it, so that most frames convert only one crop.
 
         Args:
             frame_bgr: (H, W, 3) uint8 BGR frame (the same as given to :meth:`track`).
             head_box: the head box in this frame [px].
-            face_mask: uint8 mask of the face's skin pixels over ``face_mask_roi`` (255 = skin);
-                None allows corners anywhere in the head box.
-            face_mask_roi: the box ``face_mask`` covers [px].
+            face: the face's skin region; None allows corners anywhere in the head box.
 
         Returns:
             The number of features held for the next frame.
         """
         height, width = frame_bgr.shape[:2]
         c = self.config
-        roi = head_box.expanded(c.margin * head_box.width, c.margin * head_box.height)
-        roi = roi.clipped(width, height)
-        if roi.is_empty:
-            self.reset()
-            return 0
         scale = min(1.0, c.work_face_height_px / max(head_box.height, 1))
-        if roi == self._roi and scale == self._scale and self._grey is not None:
+        inner = head_box.expanded(0.4 * c.margin * head_box.width, 0.4 * c.margin * head_box.height)
+        inner = inner.clipped(width, height)
+        keep = (
+            self._grey is not None
+            and not self._roi.is_empty
+            and inner.intersection(self._roi) == inner
+            and abs(scale / self._scale - 1.0) < 0.15
+        )
+        if keep:
             self._crop = self._grey
         else:
+            roi = head_box.expanded(c.margin * head_box.width, c.margin * head_box.height)
+            roi = roi.clipped(width, height)
+            if roi.is_empty:
+                self.reset()
+                return 0
+            self._roi, self._scale = roi, scale
             self._crop = self._grey_crop(frame_bgr, roi, scale)
-        self._roi, self._scale = roi, scale
         self._grey = None
         self._points = self._points[_inside(self._points, head_box)]
         if len(self._points) < c.min_features:
-            self._detect(head_box, face_mask, face_mask_roi)
+            self._detect(head_box, face)
         return len(self._points)
 
     def _grey_crop(self, frame: npt.NDArray[np.uint8], roi: Box, scale: float) -> npt.NDArray:
-        view = frame[roi.y0 : roi.y1, roi.x0 : roi.x1]
+        step = max(1, int(1.0 / scale))
+        view = frame[roi.y0 : roi.y1 : step, roi.x0 : roi.x1 : step]
         grey = cv2.cvtColor(view, cv2.COLOR_BGR2GRAY)
-        if scale < 1.0:
-            size = (max(int(round(roi.width * scale)), 1), max(int(round(roi.height * scale)), 1))
+        size = (max(int(round(roi.width * scale)), 1), max(int(round(roi.height * scale)), 1))
+        if (grey.shape[1], grey.shape[0]) != size:
             grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
         return grey
 
     def _to_work(self, points: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
         origin = np.array([self._roi.x0, self._roi.y0], np.float64)
-        return ((points - origin) * self._scale - 0.5).astype(np.float32).reshape(-1, 1, 2)
+        return ((points - origin + 0.5) * self._scale - 0.5).astype(np.float32).reshape(-1, 1, 2)
 
     def _to_full(self, work: npt.NDArray[np.float32]) -> npt.NDArray[np.float64]:
         origin = np.array([self._roi.x0, self._roi.y0], np.float64)
-        return (work.reshape(-1, 2).astype(np.float64) + 0.5) / self._scale + origin
+        return (work.reshape(-1, 2).astype(np.float64) + 0.5) / self._scale - 0.5 + origin
 
     def _track(self, grey: npt.NDArray[np.uint8]) -> tuple[npt.NDArray, npt.NDArray]:
-        if grey.shape != self._crop.shape:  # type: ignore[union-attr]
+        if self._crop is None or grey.shape != self._crop.shape:
             return _EMPTY, _EMPTY
         p0 = self._to_work(self._points)
         p1, st1, err = cv2.calcOpticalFlowPyrLK(self._crop, grey, p0, None, **self._lk)
@@ -235,38 +244,45 @@ class FaceFeatureTracker:
         )
         return self._points[good], self._to_full(p1[good])
 
-    def _detect(
-        self, head_box: Box, face_mask: npt.NDArray[np.uint8] | None, face_mask_roi: Box
-    ) -> None:
+    def _work_mask(self, head_box: Box, face: Region | None) -> npt.NDArray[np.uint8]:
+        """Where corners may be detected, in work-crop pixels."""
+        s = self._scale
+        shape = self._crop.shape if self._crop is not None else (0, 0)
+        inner = head_box.intersection(self._roi)
+        box_mask = np.zeros(shape, np.uint8)
+        if inner.is_empty:
+            return box_mask
+        r0, r1 = int((inner.y0 - self._roi.y0) * s), int(np.ceil((inner.y1 - self._roi.y0) * s))
+        c0, c1 = int((inner.x0 - self._roi.x0) * s), int(np.ceil((inner.x1 - self._roi.x0) * s))
+        box_mask[r0:r1, c0:c1] = 255
+        if face is None or face.is_empty:
+            return box_mask
+        k = face.stride * s
+        size = (
+            max(int(round(face.mask.shape[1] * k)), 1),
+            max(int(round(face.mask.shape[0] * k)), 1),
+        )
+        scaled = cv2.resize(face.mask, size, interpolation=cv2.INTER_NEAREST)
+        ox = int(round((face.roi.x0 - self._roi.x0) * s))
+        oy = int(round((face.roi.y0 - self._roi.y0) * s))
+        mask = np.zeros(shape, np.uint8)
+        y0, x0 = max(oy, 0), max(ox, 0)
+        y1, x1 = min(oy + scaled.shape[0], shape[0]), min(ox + scaled.shape[1], shape[1])
+        if y1 > y0 and x1 > x0:
+            mask[y0:y1, x0:x1] = scaled[y0 - oy : y1 - oy, x0 - ox : x1 - ox]
+        side = max(3, int(round(0.08 * self.config.work_face_height_px)) | 1)
+        mask = cv2.dilate(mask, np.ones((side, side), np.uint8))
+        return cv2.bitwise_and(mask, box_mask)
+
+    def _detect(self, head_box: Box, face: Region | None) -> None:
         crop = self._crop
         if crop is None:
             return
         c = self.config
-        mask = np.zeros(crop.shape, np.uint8)
-        inner = head_box.intersection(self._roi)
-        if face_mask is not None and not face_mask_roi.is_empty:
-            full = np.zeros((self._roi.height, self._roi.width), np.uint8)
-            part = face_mask_roi.intersection(inner)
-            if not part.is_empty:
-                full[
-                    part.y0 - self._roi.y0 : part.y1 - self._roi.y0,
-                    part.x0 - self._roi.x0 : part.x1 - self._roi.x0,
-                ] = face_mask[
-                    part.y0 - face_mask_roi.y0 : part.y1 - face_mask_roi.y0,
-                    part.x0 - face_mask_roi.x0 : part.x1 - face_mask_roi.x0,
-                ]
-            mask = cv2.resize(full, (mask.shape[1], mask.shape[0]), interpolation=cv2.INTER_NEAREST)
-            side = max(3, int(round(0.08 * c.work_face_height_px)) | 1)
-            mask = cv2.dilate(mask, np.ones((side, side), np.uint8))
-        else:
-            s = self._scale
-            mask[
-                int((inner.y0 - self._roi.y0) * s) : int((inner.y1 - self._roi.y0) * s),
-                int((inner.x0 - self._roi.x0) * s) : int((inner.x1 - self._roi.x0) * s),
-            ] = 255
         wanted = c.max_features - len(self._points)
         if wanted <= 0:
             return
+        mask = self._work_mask(head_box, face)
         if len(self._points) > 0:
             for x, y in self._to_work(self._points).reshape(-1, 2):
                 cv2.circle(mask, (int(x), int(y)), int(c.min_distance_px), 0, -1)

@@ -150,10 +150,9 @@ class HeadMotionEstimator:
         means = (*face_mean_previous_px, *face_mean_current_px)
         if step.tracked < self.config.min_features or not all(map(math.isfinite, means)):
             return self.hold()
-        m_prev = np.median(step.previous_px, axis=0)
-        m_cur = np.median(step.current_px, axis=0)
-        du = float(m_cur[0] - m_prev[0]) - (face_mean_current_px[0] - face_mean_previous_px[0])
-        dv = float(m_cur[1] - m_prev[1]) - (face_mean_current_px[1] - face_mean_previous_px[1])
+        med = np.median(np.hstack((step.previous_px, step.current_px)), axis=0)
+        du = float(med[2] - med[0]) - (face_mean_current_px[0] - face_mean_previous_px[0])
+        dv = float(med[3] - med[1]) - (face_mean_current_px[1] - face_mean_previous_px[1])
         gamma = self.gamma(face_width_px)
         turn_rate = math.degrees(math.sin(math.radians(gamma * du)))
         nick_rate = math.degrees(math.sin(math.radians(gamma * dv)))

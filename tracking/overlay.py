@@ -77,8 +77,12 @@ def draw_overlay(
         f"#{observation.frame_index} {observation.status.value}  turn {observation.turn_deg:+.1f}"
         f"  nick {observation.nick_deg:+.1f} deg  features {observation.num_features}"
     )
-    cv2.putText(out, text, (8, int(20 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (0, 0, 0), 3)
-    cv2.putText(out, text, (8, int(20 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), 1)
+    cv2.putText(
+        out, text, (8, int(20 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (0, 0, 0), 3
+    )
+    cv2.putText(
+        out, text, (8, int(20 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), 1
+    )
     return out
 
 
@@ -86,15 +90,17 @@ def _tint_regions(out: npt.NDArray[np.uint8], debug: FrameDebug, tint: float) ->
     height, width = out.shape[:2]
     colour = np.array(SKIN_TINT, np.float32)
     for region in debug.regions:
-        roi = region.roi.clipped(width, height)
-        if roi.is_empty or region.mask.shape != (roi.height, roi.width):
+        roi = region.roi
+        if region.is_empty or roi != roi.clipped(width, height):
             continue
         view = out[roi.y0 : roi.y1, roi.x0 : roi.x1]
-        sel = region.mask > 0
+        sel = region.full_mask() > 0
         view[sel] = ((1.0 - tint) * view[sel] + tint * colour).astype(np.uint8)
 
 
-def _box(out: npt.NDArray[np.uint8], box: Box, colour: tuple[int, int, int], thickness: int) -> None:
+def _box(
+    out: npt.NDArray[np.uint8], box: Box, colour: tuple[int, int, int], thickness: int
+) -> None:
     cv2.rectangle(out, (box.x0, box.y0), (box.x1 - 1, box.y1 - 1), colour, thickness)
 
 

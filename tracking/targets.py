@@ -47,21 +47,24 @@ class MotionConfig:
             usual area lies outside the head box [-].
         min_head_area_fraction: the head is missed when its region shrinks below this fraction of
             its usual area [-].
+        min_hand_area_fraction: the usual area of a hand is taken as at least this fraction of the
+            head's, so that a small fragment cannot keep a hand on the face [-].
     """
 
     velocity_smoothing: float = 0.6
     predicted_velocity_decay: float = 0.8
     max_predicted_frames: int = 8
-    max_occluded_frames: int = 75
+    max_occluded_frames: int = 50
     head_max_predicted_frames: int = 10
     search_margin: float = 0.3
-    hand_length: float = 1.0
+    hand_length: float = 0.8
     shoulder_dx: float = 1.0
     shoulder_dy: float = 1.0
     head_max_aspect: float = 1.5
     head_size_smoothing: float = 0.3
     min_visible_fraction: float = 0.15
     min_head_area_fraction: float = 0.2
+    min_hand_area_fraction: float = 0.1
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
@@ -166,7 +169,9 @@ class Track:
         self.state, self.confidence = state, float(confidence)
 
 
-def shoulder_point(face_center: tuple[float, float], head_width: float, side: str, config: MotionConfig) -> tuple[float, float]:
+def shoulder_point(
+    face_center: tuple[float, float], head_width: float, side: str, config: MotionConfig
+) -> tuple[float, float]:
     """Estimated shoulder (x, y) [px] of the person's ``"right"`` (image left) or ``"left"`` side."""
     sign = -1.0 if side == "right" else 1.0
     return (
@@ -188,14 +193,23 @@ def hand_point(
     Returns:
         The hand point (x, y) [px], the box of the hand part [px] and its area [px^2].
     """
-    points = region.points()
-    d = np.hypot(points[:, 0] - anchor[0], points[:, 1] - anchor[1])
-    near_end = d >= d.max() - hand_length_px
-    if near_end.all():
+    box = region.box
+    ax, ay = anchor
+    far = max(
+        ((x - ax) ** 2 + (y - ay) ** 2) ** 0.5 for x in (box.x0, box.x1) for y in (box.y0, box.y1)
+    )
+    if far - box.distance_to(ax, ay) <= hand_length_px:
         return region.centroid, region.box, region.area_px
+    points = region.points(max_points=800)
+    d2 = (points[:, 0] - ax) ** 2 + (points[:, 1] - ay) ** 2
+    limit = max(np.sqrt(d2.max()) - hand_length_px, 0.0)
+    near_end = d2 >= limit * limit
     part = points[near_end]
-    x0, y0 = np.floor(part.min(axis=0)).astype(int)
-    x1, y1 = np.ceil(part.max(axis=0)).astype(int)
-    fraction = near_end.mean()
+    if len(part) == len(points):
+        return region.centroid, region.box, region.area_px
+    lo = np.floor(part.min(axis=0)).astype(int)
+    hi = np.ceil(part.max(axis=0)).astype(int) + 1
     point = part.mean(axis=0)
-    return (float(point[0]), float(point[1])), Box(int(x0), int(y0), int(x1) + 1, int(y1) + 1), float(region.area_px * fraction)
+    hand_box = Box(int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1]))
+    area = float(region.area_px * len(part) / len(points))
+    return (float(point[0]), float(point[1])), hand_box, area

@@ -126,7 +126,9 @@ class Tracker:
         height, width = frame.shape[:2]
         if self._size != (width, height):
             if self._size is not None:
-                logger.info("frame size changed from %s to %s: restarting", self._size, (width, height))
+                logger.info(
+                    "frame size changed from %s to %s: restarting", self._size, (width, height)
+                )
             self._size = (width, height)
             self._restart()
         self._debug = FrameDebug((), np.zeros((0, 2)), (math.nan, math.nan), None)
@@ -194,9 +196,10 @@ class Tracker:
         if region.is_empty:
             return False
         box = self._cut_head_box(region.box)
-        mean, area = _mean_in_box(region, box)
+        face = region.within(box)
+        mean, area = face.centroid, face.area_px
         self._features.reset()
-        count = self._features.prepare(frame, box, region.mask, region.roi)
+        count = self._features.prepare(frame, box, face)
         if count < min_features:
             self._features.reset()
             return False
@@ -206,7 +209,8 @@ class Tracker:
         self._head_motion.reset()
         self._regions.append(region)
         if self.config.adaptive_skin:
-            ycrcb = cv2.cvtColor(frame[region.roi.y0 : region.roi.y1, region.roi.x0 : region.roi.x1], cv2.COLOR_BGR2YCrCb)
+            r, s = region.roi, region.stride
+            ycrcb = cv2.cvtColor(frame[r.y0 : r.y1 : s, r.x0 : r.x1 : s], cv2.COLOR_BGR2YCrCb)
             self._skin = adapt_to_samples(self._skin, ycrcb[region.mask > 0])
         return True
 
@@ -247,7 +251,9 @@ class Tracker:
             m.kind is MatchKind.ON_FACE or predictions[s].box.overlaps(predicted_head)
             for s, m in matches.items()
         )
-        if not self._track_head(frame, blob_map, counts, head_label, hand_labels, head_search, contact):
+        if not self._track_head(
+            frame, blob_map, counts, head_label, hand_labels, head_search, contact
+        ):
             return
         shared = [s for s, m in matches.items() if m.kind is MatchKind.SHARED]
         if len(shared) == 2:
@@ -287,7 +293,9 @@ class Tracker:
             self._features.prepare(frame, head.box)
             for track in self._hands.values():
                 if track.active:
-                    track.coast(cfg.predicted_velocity_decay, state=TargetState.PREDICTED, confidence=0.2)
+                    track.coast(
+                        cfg.predicted_velocity_decay, state=TargetState.PREDICTED, confidence=0.2
+                    )
             return False
         head.missed = 0
         self._regions.append(region)
@@ -300,19 +308,17 @@ class Tracker:
             mean = (self._face_mean[0] + dx, self._face_mean[1] + dy)
             head.measure(mean, box, box, state=TargetState.OCCLUDED, confidence=0.7, alpha=alpha)
             self._motion = self._head_motion.hold()
-            mask = region.mask.copy()
-            for track in self._hands.values():
-                if track.active:
-                    _clear_box(mask, region.roi, track.box)
-            self._features.prepare(frame, box, mask, region.roi)
+            hand_boxes = [t.box for t in self._hands.values() if t.active]
+            self._features.prepare(frame, box, region.within(box).without(hand_boxes))
         else:
             box = self._cut_head_box(region.box, smooth=True)
-            mean, area = _mean_in_box(region, box)
+            face = region.within(box)
+            mean, area = face.centroid, face.area_px
             previous_mean = self._face_mean
             head.measure(mean, box, box, state=TargetState.TRACKED, confidence=1.0, alpha=alpha)
             head.ref_area_px = 0.9 * head.ref_area_px + 0.1 * area
             self._motion = self._head_motion.update(self._step, previous_mean, mean, box.width)
-            self._features.prepare(frame, box, region.mask, region.roi)
+            self._features.prepare(frame, box, face)
         self._face_mean = (float(head.point[0]), float(head.point[1]))
         return True
 
@@ -354,7 +360,8 @@ class Tracker:
             region = grow_region(
                 frame, blob_map, [head_label], roi, self._skin, exclude=[self._head.box]
             )
-            visible = region.area_px / max(track.ref_area_px, 1.0)
+            usual = max(track.ref_area_px, cfg.min_hand_area_fraction * self._head.ref_area_px)
+            visible = region.area_px / max(usual, 1.0)
             if visible >= cfg.min_visible_fraction:
                 dx, dy = np.asarray(region.centroid) - track.point
                 track.velocity *= decay
@@ -397,7 +404,10 @@ class Tracker:
             track.state, track.confidence = TargetState.OCCLUDED, 0.5
         if region.is_empty:
             for side in SIDES:
-                self._reported[side] = (float(self._hands[side].point[0]), float(self._hands[side].point[1]))
+                self._reported[side] = (
+                    float(self._hands[side].point[0]),
+                    float(self._hands[side].point[1]),
+                )
             return
         self._regions.append(region)
         points = region.points()
@@ -447,7 +457,11 @@ class Tracker:
             side = lost[0]
             other = self._hands["left" if side == "right" else "right"]
             blob = candidates[0]
-            ok = blob.centroid[0] < other.point[0] if side == "right" else blob.centroid[0] > other.point[0]
+            ok = (
+                blob.centroid[0] < other.point[0]
+                if side == "right"
+                else blob.centroid[0] > other.point[0]
+            )
             assigned = {side: blob} if ok else {}
         for side, blob in assigned.items():
             self._start_hand(frame, blob_map, side, blob)
@@ -518,24 +532,3 @@ def _label_counts(blob_map: BlobMap, box: Box) -> npt.NDArray[np.int64]:
     x1, y1 = min(max(-(-box.x1 // f), 0), w), min(max(-(-box.y1 // f), 0), h)
     cells = blob_map.labels[y0:y1, x0:x1]
     return np.bincount(cells.ravel(), minlength=int(blob_map.labels.max()) + 1)
-
-
-def _mean_in_box(region: Region, box: Box) -> tuple[tuple[float, float], float]:
-    cut = box.intersection(region.roi)
-    if cut.is_empty:
-        return region.centroid, region.area_px
-    sub = region.mask[cut.y0 - region.roi.y0 : cut.y1 - region.roi.y0, cut.x0 - region.roi.x0 : cut.x1 - region.roi.x0]
-    m = cv2.moments(sub, binaryImage=True)
-    if m["m00"] <= 0:
-        return region.centroid, region.area_px
-    return (
-        (float(m["m10"] / m["m00"] + cut.x0 + 0.5), float(m["m01"] / m["m00"] + cut.y0 + 0.5)),
-        float(m["m00"]),
-    )
-
-
-def _clear_box(mask: npt.NDArray[np.uint8], roi: Box, box: Box) -> None:
-    cut = box.intersection(roi)
-    if not cut.is_empty:
-        mask[cut.y0 - roi.y0 : cut.y1 - roi.y0, cut.x0 - roi.x0 : cut.x1 - roi.x0] = 0
-

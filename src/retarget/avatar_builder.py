@@ -473,9 +473,8 @@ def _arm(w: _BodyWriter, lm: _Landmarks, side: str, sign: float) -> None:
     elbow_z = sh_z - f("upper_arm")
     w.geom(
         f'name="{side}_upperarm" type="capsule" size="{_fmt(f("arm_radius"))}" '
-        f'fromto="{_fmt(0, 0, -0.01 * H, 0, 0, elbow_z - sh_z + 0.02 * H)}" material="shirt" '
-        f"{ARM_COLLISION}"
-    )
+        f'fromto="{_fmt(0, 0, -0.01 * H, 0, 0, elbow_z - sh_z + 0.02 * H)}" material="shirt"'
+    )  # no collision class: the upper arm always touches the chest at the shoulder
     w.open(f"{side}_forearm", (sh_x, 0.004 * H, elbow_z))
     wrist_z = elbow_z - f("forearm")
     w.geom(

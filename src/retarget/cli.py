@@ -66,6 +66,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
         png_dir=args.png_dir,
         camera=args.camera,
         settings=RenderSettings(width=width, height=height),
+        source_unit=args.source_unit,
         progress=_Progress("rendering"),
     )
     _report_play(result)
@@ -78,6 +79,8 @@ def _report_play(result) -> None:  # noqa: ANN001 - a PlayResult
         f"played {result.frames} frames at {result.fps:g} fps "
         f"({result.render_ms_median:.1f} ms/frame render) -> {', '.join(written)}"
     )
+    for note in result.notes:
+        print(f"note: {note}")
     if result.clip.total:
         print(
             f"note: {result.clip.total} joint values were beyond the avatar's limits and clipped "
@@ -88,7 +91,7 @@ def _report_play(result) -> None:  # noqa: ANN001 - a PlayResult
 def _cmd_inspect(args: argparse.Namespace) -> int:
     from retarget.fba import describe
 
-    print(describe(args.file))
+    print(describe(args.file, source_unit=args.source_unit))
     return 0
 
 
@@ -128,6 +131,19 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_source_unit(parser: argparse.ArgumentParser) -> None:
+    from retarget.fba import BAP_UNIT_STANDARD, BAP_UNIT_VRENG_DEGREES
+
+    parser.add_argument(
+        "--source-unit",
+        choices=(BAP_UNIT_STANDARD, BAP_UNIT_VRENG_DEGREES),
+        default=None,
+        help="angle unit of a BAP file when it cannot be told from the file: VREng's 296-flag "
+        f"'3.2' files store degrees x 555.6 ('{BAP_UNIT_VRENG_DEGREES}') [default: detect; "
+        f"'{BAP_UNIT_STANDARD}' when undecidable]",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``retarget``."""
     parser = _Parser(
@@ -146,10 +162,12 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--png-dir", default=None, help="also write every frame as PNG into this folder")
     play.add_argument("--camera", choices=CAMERAS, default="front", help="[default: %(default)s]")
     play.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT [default: 640x480]")
+    _add_source_unit(play)
     play.set_defaults(func=_cmd_play)
 
     inspect = sub.add_parser("inspect", help="describe a .bap/.fap file: header, frames, parameters")
     inspect.add_argument("file", metavar="FILE")
+    _add_source_unit(inspect)
     inspect.set_defaults(func=_cmd_inspect)
 
     demo = sub.add_parser("demo", help="run the built-in demo and write its outputs")

@@ -7,6 +7,7 @@ Nothing here needs the tracker.
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +19,7 @@ from retarget.avatar import Avatar, load_avatar
 from retarget.exceptions import FbaError, RetargetError
 from retarget.fba import FbaAnimation, read_fba
 from retarget.fba.conversion import ClipReport, animation_to_poses
+from retarget.fba.inspect import vreng_degree_hint
 from retarget.render import AvatarRenderer, Mp4Writer, RenderSettings, write_png
 
 logger = logging.getLogger(__name__)
@@ -36,6 +38,7 @@ class PlayResult:
         fps: frame rate of the output [Hz].
         clip: joint values clipped to the avatar's limits.
         render_ms_median: median render time per frame [ms].
+        notes: warnings for the user (e.g. a BAP file whose angle unit is ambiguous).
     """
 
     video: Path | None
@@ -44,15 +47,25 @@ class PlayResult:
     fps: float
     clip: ClipReport
     render_ms_median: float
+    notes: tuple[str, ...] = ()
 
 
-def load_animations(paths: Sequence[str | Path]) -> tuple[FbaAnimation | None, FbaAnimation | None]:
-    """Read one ``.bap`` and/or one ``.fap`` file; returns (bap, fap)."""
+def load_animations(
+    paths: Sequence[str | Path], *, source_unit: str | None = None
+) -> tuple[FbaAnimation | None, FbaAnimation | None]:
+    """Read one ``.bap`` and/or one ``.fap`` file; returns (bap, fap).
+
+    Args:
+        paths: the files.
+        source_unit: the BAP file's angle unit when it cannot be told from the file (VREng's
+            296-flag "3.2" files store degrees * 555.6: pass ``"deg*555.6"``).
+    """
     if not 1 <= len(paths) <= 2:
         raise FbaError(f"give one .bap and/or one .fap file; got {len(paths)} files")
     found: dict[str, FbaAnimation] = {}
     for path in paths:
-        anim = read_fba(path)
+        is_bap = str(path).lower().endswith(".bap")
+        anim = read_fba(path, source_unit=source_unit if is_bap else None)
         if anim.kind in found:
             raise FbaError(f"two {anim.kind.upper()} files given ({path}); give at most one of each")
         found[anim.kind] = anim
@@ -67,6 +80,7 @@ def play(
     camera: str = "front",
     settings: RenderSettings | None = None,
     avatar: Avatar | None = None,
+    source_unit: str | None = None,
     progress: ProgressCallback | None = None,
 ) -> PlayResult:
     """Play FBA files on the avatar and write a video and/or PNG frames.
@@ -78,19 +92,24 @@ def play(
         camera: ``front`` or ``operator`` (any camera of the model).
         settings: render size and quality (default 640x480, CPU-cheap).
         avatar: the avatar (default: the shipped one).
+        source_unit: see :func:`load_animations`.
         progress: called as ``progress(done, total)`` after each frame.
     """
     if out is None and png_dir is None:
         raise RetargetError("nothing to write: give an output video and/or a PNG folder")
     avatar = avatar or load_avatar()
-    bap, fap = load_animations(paths)
+    bap, fap = load_animations(paths, source_unit=source_unit)
     fps = (bap or fap).fps  # type: ignore[union-attr]
     poses, clip = animation_to_poses(avatar, bap=bap, fap=fap)
+    notes = []
+    if bap is not None and source_unit is None:
+        hint = vreng_degree_hint(bap)
+        if hint:
+            notes.append(hint.replace("source_unit=", "--source-unit "))
     settings = settings or RenderSettings()
     data = mujoco.MjData(avatar.model)
     png_path = Path(png_dir) if png_dir is not None else None
     times: list[float] = []
-    import time
 
     with AvatarRenderer(avatar.model, settings) as renderer:
         if camera not in renderer.camera_names:
@@ -121,4 +140,5 @@ def play(
         fps=fps,
         clip=clip,
         render_ms_median=float(np.median(times) * 1e3) if times else 0.0,
+        notes=tuple(notes),
     )

@@ -57,13 +57,13 @@ def _header_lines(anim: FbaAnimation) -> list[str]:
     lines += [f"  quirk     {quirk}" for quirk in anim.quirks]
     if anim.comments:
         lines.append(f"  comments  {len(anim.comments)} lines")
-    hint = _vreng_hint(anim)
+    hint = vreng_degree_hint(anim)
     if hint:
         lines.append(f"  note      {hint}")
     return lines
 
 
-def _vreng_hint(anim: FbaAnimation) -> str:
+def vreng_degree_hint(anim: FbaAnimation) -> str:
     """A warning for 296-flag 3.2 files whose rotations could also be VREng degrees."""
     if not (
         anim.kind == "bap"

@@ -187,6 +187,7 @@ class HandIK:
             [configuration_limit],
         )
         self.relaxed_steps = 0  # QP steps that needed a limit dropped (infeasible otherwise)
+        self.backtracked_steps = 0  # steps shortened so that no arm geom entered the body
         self._site_ids = {
             side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, HAND_SITES[side])
             for side in SIDES
@@ -195,6 +196,13 @@ class HandIK:
             side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.arms.shoulder_body[side])
             for side in SIDES
         }
+        self._fromto = np.zeros(6)
+        self._clearance_pairs = [
+            (model.geom(f"{p}_{a}").id, model.geom(b).id)
+            for p in ("r", "l")
+            for a in ARM_GEOMS
+            for b in BODY_GEOMS
+        ]
         self.reach_m = self._straight_arm_reach()
         self._lengths = self._segment_lengths()
         self._dof_limits = {
@@ -317,6 +325,13 @@ class HandIK:
         """The current arm configuration (IK model qpos), a copy."""
         return self.configuration.q.copy()
 
+    def body_clearance(self) -> float:
+        """Smallest distance [m] between a forearm/hand geom and the body now (< 0: inside)."""
+        model, data = self.arms.model, self.configuration.data
+        return min(
+            mujoco.mj_geomDistance(model, data, a, b, 1.0, self._fromto) for a, b in self._clearance_pairs
+        )
+
     def hand_position(self, side: str) -> npt.NDArray[np.float64]:
         """Current world position [m] of a hand site."""
         return self.configuration.data.site_xpos[self._site_ids[side]].copy()
@@ -343,11 +358,37 @@ class HandIK:
         done = 0
         for _ in range(iterations):
             velocity = self._solve_qp(tasks)
-            self.configuration.integrate_inplace(velocity, s.frame_dt_s)
+            self._step(velocity)
             done += 1
             if self._all_within(tasks):
                 break
         return done
+
+    def _penetrating(self) -> bool:
+        """True when a forearm/hand geom overlaps the body (MuJoCo's collision filter pairs exactly
+        the arm and body geoms, see their contype/conaffinity in the MJCF)."""
+        mujoco.mj_collision(self.arms.model, self.configuration.data)
+        return self.configuration.data.ncon > 0
+
+    def _step(self, velocity: npt.NDArray[np.float64]) -> None:
+        """Integrate one QP step; halve it until no arm geom ends inside the body.
+
+        The collision limit is linear and acts only on pairs already within its detection
+        distance, so a long step can tunnel into the torso; this backtracking makes that impossible.
+        """
+        dt = self.settings.frame_dt_s
+        start = self.configuration.q.copy()
+        self.configuration.integrate_inplace(velocity, dt)
+        if not self._penetrating():
+            return
+        for fraction in (0.5, 0.25, 0.125, 0.0625):
+            self.configuration.update(start)
+            self.configuration.integrate_inplace(velocity, dt * fraction)
+            if not self._penetrating():
+                self.backtracked_steps += 1
+                return
+        self.configuration.update(start)
+        self.backtracked_steps += 1
 
     def _solve_qp(self, tasks: list[mink.Task]) -> npt.NDArray[np.float64]:
         """One mink QP step; when the limits conflict, drop the velocity limit, then collisions.
@@ -398,9 +439,11 @@ class HandIK:
             q = best_q.copy()
             q[dofs] = seed
             self.configuration.update(q)
+            if self.body_clearance() < self.settings.collision_margin_m:
+                continue  # collision avoidance cannot pull an arm back out of the body
             iterations += self._iterate(tasks, self.settings.reseed_iterations)
             err = self._error(side, target)
-            if err < best_err - 1e-6:
+            if err < best_err - 1e-6 and self.body_clearance() >= 0.0:
                 best_q, best_err = self.configuration.q.copy(), err
         self.configuration.update(best_q)
         return iterations

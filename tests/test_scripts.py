@@ -1,0 +1,33 @@
+"""Every script in scripts/ runs (smoke tests); generated data in the package is up to date."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "MUJOCO_GL": "egl"}
+
+
+def run_script(name: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(REPO / "scripts" / name), *args],
+        capture_output=True, text=True, env=ENV, timeout=600, check=False, cwd=REPO,
+    )
+
+
+def test_shipped_gestures_are_what_make_gestures_writes(tmp_path):
+    result = run_script("make_gestures.py", "--out", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    for path in tmp_path.iterdir():
+        shipped = REPO / "src/retarget/gestures" / path.name
+        assert shipped.read_text() == path.read_text(), f"regenerate {shipped}"
+
+
+def test_bench_ik_prints_its_table():
+    result = run_script("bench_ik.py")
+    assert result.returncode == 0, result.stderr
+    assert "IK, arms-only model (ours)" in result.stdout
+    assert "render 640x480, CPU settings (ours)" in result.stdout
