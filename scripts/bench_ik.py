@@ -72,8 +72,13 @@ class FullModelIK:
         model = avatar.model
         self.configuration = mink.Configuration(model, avatar.keyframe("ready"))
         self.tasks = [
-            mink.FrameTask(frame_name=f"{s[0]}_hand", frame_type="site", position_cost=1.0,
-                           orientation_cost=0.0, lm_damping=1e-6)
+            mink.FrameTask(
+                frame_name=f"{s[0]}_hand",
+                frame_type="site",
+                position_cost=1.0,
+                orientation_cost=0.0,
+                lm_damping=1e-6,
+            )
             for s in ("right", "left")
         ]
         posture = mink.PostureTask(model=model, cost=reference.settings.posture_cost)
@@ -82,22 +87,32 @@ class FullModelIK:
         body = ["chest", "abdomen", "pelvis", "head", "lower_face", "neck"]
         self.limits = [
             mink.ConfigurationLimit(model=model),
-            mink.VelocityLimit(model=model, velocities={model.joint(i).name: 12.0 for i in range(model.njnt)}),
-            mink.CollisionAvoidanceLimit(model=model, geom_pairs=[(arm, body)],
-                                         minimum_distance_from_collisions=0.01,
-                                         collision_detection_distance=0.06),
+            mink.VelocityLimit(
+                model=model, velocities={model.joint(i).name: 12.0 for i in range(model.njnt)}
+            ),
+            mink.CollisionAvoidanceLimit(
+                model=model,
+                geom_pairs=[(arm, body)],
+                minimum_distance_from_collisions=0.01,
+                collision_detection_distance=0.06,
+            ),
         ]
         self.all_tasks = [*self.tasks, posture]
         self.settings = reference.settings
 
     def solve(self, targets) -> float:
         """One frame; returns the worst hand error [m]."""
-        for task, side in zip(self.tasks, ("right", "left")):
+        for task, side in zip(self.tasks, ("right", "left"), strict=True):
             task.set_target(mink.SE3.from_translation(targets[side]))
         for _ in range(self.settings.max_iterations):
-            v = mink.solve_ik(configuration=self.configuration, tasks=self.all_tasks,
-                              dt=self.settings.frame_dt_s, solver="daqp", damping=self.settings.damping,
-                              limits=self.limits)
+            v = mink.solve_ik(
+                configuration=self.configuration,
+                tasks=self.all_tasks,
+                dt=self.settings.frame_dt_s,
+                solver="daqp",
+                damping=self.settings.damping,
+                limits=self.limits,
+            )
             self.configuration.integrate_inplace(v, self.settings.frame_dt_s)
         data = self.configuration.data
         model = self.configuration.model
@@ -111,8 +126,9 @@ def time_render(avatar, *, default_quality: bool, n: int = 100) -> np.ndarray:
     model = avatar.model
     if default_quality:
         model = mujoco.MjModel.from_xml_string(
-            avatar_model_xml().read_text().replace('shadowsize="0" offsamples="0"',
-                                                           'shadowsize="4096" offsamples="4"')
+            avatar_model_xml()
+            .read_text()
+            .replace('shadowsize="0" offsamples="0"', 'shadowsize="4096" offsamples="4"')
         )
     data = mujoco.MjData(model)
     data.qpos[:] = avatar.keyframe("ready")
@@ -145,12 +161,22 @@ def main() -> None:
     render = time_render(avatar, default_quality=False)
     render_default = time_render(avatar, default_quality=True, n=30)
     rows = [
-        ("IK, arms-only model (ours)", mine, f"{np.median(mine_err):.2f} / {np.percentile(mine_err, 90):.2f}"),
-        ("IK, full 47-DOF model (baseline)", base, f"{np.median(base_err):.2f} / {np.percentile(base_err, 90):.2f}"),
+        (
+            "IK, arms-only model (ours)",
+            mine,
+            f"{np.median(mine_err):.2f} / {np.percentile(mine_err, 90):.2f}",
+        ),
+        (
+            "IK, full 47-DOF model (baseline)",
+            base,
+            f"{np.median(base_err):.2f} / {np.percentile(base_err, 90):.2f}",
+        ),
         ("render 640x480, CPU settings (ours)", render, ""),
         ("render 640x480, shadows+4xMSAA (baseline)", render_default, ""),
     ]
-    print(f"{SECONDS} s at {FPS} fps = {FPS * SECONDS} frames, two hands, one core, {time.strftime('%Y-%m-%d')}")
+    print(
+        f"{SECONDS} s at {FPS} fps = {FPS * SECONDS} frames, two hands, one core, {time.strftime('%Y-%m-%d')}"
+    )
     print(f"{'stage':44s} {'median ms':>10s} {'p90 ms':>8s}  {'hand error mm (median / p90)'}")
     for name, t, extra in rows:
         print(f"{name:44s} {np.median(t):10.3f} {np.percentile(t, 90):8.3f}  {extra}")

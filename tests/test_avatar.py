@@ -45,12 +45,27 @@ def test_every_joint_carries_a_bap_or_fap_named_after_it(avatar):
 def test_the_avatar_has_the_issue_degrees_of_freedom(avatar):
     names = {j.name for j in avatar.joints}
     for side in ("r", "l"):
-        for dof in ("shoulder_flexion", "shoulder_abduct", "shoulder_twisting", "elbow_flexion",
-                    "elbow_twisting", "wrist_flexion", "wrist_pivot"):
+        for dof in (
+            "shoulder_flexion",
+            "shoulder_abduct",
+            "shoulder_twisting",
+            "elbow_flexion",
+            "elbow_twisting",
+            "wrist_flexion",
+            "wrist_pivot",
+        ):
             assert f"{side}_{dof}" in names
     assert {"skullbase_tilt", "skullbase_torsion", "skullbase_roll"} <= names
-    for face in ("open_jaw", "close_t_l_eyelid", "close_t_r_eyelid", "yaw_l_eyeball",
-                 "pitch_r_eyeball", "raise_l_i_eyebrow", "stretch_r_cornerlip", "raise_l_cornerlip"):
+    for face in (
+        "open_jaw",
+        "close_t_l_eyelid",
+        "close_t_r_eyelid",
+        "yaw_l_eyeball",
+        "pitch_r_eyeball",
+        "raise_l_i_eyebrow",
+        "stretch_r_cornerlip",
+        "raise_l_cornerlip",
+    ):
         assert face in names
     assert {"r_hand", "l_hand"} <= {avatar.model.site(i).name for i in range(avatar.model.nsite)}
 

@@ -15,7 +15,12 @@ ENV = {**os.environ, "MUJOCO_GL": "egl"}
 def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "retarget", *args],
-        capture_output=True, text=True, env=ENV, cwd=cwd, timeout=300, check=False,
+        capture_output=True,
+        text=True,
+        env=ENV,
+        cwd=cwd,
+        timeout=300,
+        check=False,
     )
 
 
@@ -64,8 +69,16 @@ def test_unwritable_output(tmp_path):
 def test_play_writes_a_video_and_inspect_describes_the_file(tmp_path):
     gesture = Path(__file__).resolve().parents[1] / "src/retarget/gestures/greeting.bap"
     out = tmp_path / "greeting.mp4"
-    result = run("play", str(gesture), "--out", str(out), "--size", "320x240", "--png-dir",
-                 str(tmp_path / "png"))
+    result = run(
+        "play",
+        str(gesture),
+        "--out",
+        str(out),
+        "--size",
+        "320x240",
+        "--png-dir",
+        str(tmp_path / "png"),
+    )
     assert result.returncode == 0, result.stderr
     assert out.stat().st_size > 1000
     assert len(list((tmp_path / "png").glob("frame_*.png"))) == 66
@@ -76,16 +89,32 @@ def test_play_writes_a_video_and_inspect_describes_the_file(tmp_path):
 
 def test_play_the_real_clap_file(tmp_path, shared_data):
     out = tmp_path / "clap.mp4"
-    result = run("play", str(shared_data / "fba/vreng/bap_2020/clap.bap"), "--source-unit",
-                 "deg*555.6", "--camera", "operator", "--out", str(out), "--size", "320x240")
+    result = run(
+        "play",
+        str(shared_data / "fba/vreng/bap_2020/clap.bap"),
+        "--source-unit",
+        "deg*555.6",
+        "--camera",
+        "operator",
+        "--out",
+        str(out),
+        "--size",
+        "320x240",
+    )
     assert result.returncode == 0, result.stderr
     assert "played 50 frames at 25 fps" in result.stdout
     assert out.stat().st_size > 1000
 
 
 def test_ambiguous_vreng_file_gets_a_hint(tmp_path, shared_data):
-    result = run("play", str(shared_data / "fba/vreng/bap_2020/clap.bap"), "--out",
-                 str(tmp_path / "c.mp4"), "--size", "160x120")
+    result = run(
+        "play",
+        str(shared_data / "fba/vreng/bap_2020/clap.bap"),
+        "--out",
+        str(tmp_path / "c.mp4"),
+        "--size",
+        "160x120",
+    )
     assert result.returncode == 0
     assert "--source-unit 'deg*555.6'" in result.stdout
 

@@ -36,7 +36,9 @@ def test_bap_round_trip_is_exact_to_the_unit(avatar):
 def test_fap_round_trip_is_exact_to_the_unit(avatar):
     fmap = fba_map(avatar)
     for q in _random_poses(avatar, 200, 2):
-        q[[j.qpos_index for j in avatar.joints if j.name.startswith("vc4_")]] = 0.0  # head FAP = skullbase
+        q[[j.qpos_index for j in avatar.joints if j.name.startswith("vc4_")]] = (
+            0.0  # head FAP = skullbase
+        )
         faps = fmap.pose_to_faps(q)
         back = avatar.rest_qpos
         fmap.apply_faps(faps, fmap.fap_mask, back)
@@ -60,15 +62,24 @@ def test_file_round_trip_through_bap_and_fap_text(avatar, tmp_path):
 def _single(avatar, *, bap: dict | None = None, fap: dict | None = None) -> mujoco.MjData:
     """Data posed by one frame of the given BAP/FAP values {name: value}."""
     anims = {}
-    for kind, given, lookup, n in (("bap", bap, bap_by_name, NUM_BAPS), ("fap", fap, fap_by_name, NUM_FAPS)):
+    for kind, given, lookup, n in (
+        ("bap", bap, bap_by_name, NUM_BAPS),
+        ("fap", fap, fap_by_name, NUM_FAPS),
+    ):
         if given:
             values = np.zeros((1, n), dtype=np.int64)
             mask = np.zeros((1, n), dtype=bool)
             for name, value in given.items():
                 values[0, lookup(name).id - 1] = value
                 mask[0, lookup(name).id - 1] = True
-            anims[kind] = FbaAnimation(kind=kind, version="3.2" if kind == "bap" else "2.1",
-                                       name="t", fps=25, values=values, mask=mask)
+            anims[kind] = FbaAnimation(
+                kind=kind,
+                version="3.2" if kind == "bap" else "2.1",
+                name="t",
+                fps=25,
+                values=values,
+                mask=mask,
+            )
     poses, _ = animation_to_poses(avatar, **anims)
     return avatar.new_data(poses[0])
 
@@ -133,7 +144,9 @@ def test_head_roll_tilts_the_top_of_the_head_to_the_right(avatar):
     skull = avatar.model.body("skull").id
     top = moved.xmat[skull].reshape(3, 3) @ [0, 0, 1]
     assert top[0] < -0.2  # the top of the head leans to the avatar's right (-x)
-    assert (_body(avatar, moved, "r_eyeball") - _body(avatar, rest, "r_eyeball"))[2] < 0  # right eye drops
+    assert (_body(avatar, moved, "r_eyeball") - _body(avatar, rest, "r_eyeball"))[
+        2
+    ] < 0  # right eye drops
 
 
 def test_face_faps_move_the_face_rig_as_the_standard_says(avatar):

@@ -123,7 +123,8 @@ def test_reseed_escapes_warm_start_local_minima(avatar):
     plain = HandIK(avatar, settings=no_reseed)
     rng = np.random.default_rng(3)
     stuck_cases = []
-    for start, goal in zip(*[iter(_random_fk_targets(plain, rng, 160))] * 2):
+    pairs = _random_fk_targets(plain, rng, 160)
+    for start, goal in zip(pairs[::2], pairs[1::2], strict=True):
         plain.reset()
         for _ in range(40):
             plain.solve(start)
@@ -138,7 +139,7 @@ def test_reseed_escapes_warm_start_local_minima(avatar):
     reseeded = 0
     for start_q, goal in stuck_cases:
         ik.configuration.update(start_q)
-        for frame in range(frames_allowed):
+        for _ in range(frames_allowed):
             result = ik.solve(goal)
             reseeded += sum(h.status is HandStatus.RESEEDED for h in result.hands.values())
         errors = [result.hands[s].error_m for s in SIDES]
@@ -159,7 +160,7 @@ def test_each_iteration_reduces_the_error(ik):
         errors.append(ik.solve({"left": target}, max_iterations=1).hands["left"].error_m)
     converged = [e for e in errors if e < 1e-3]
     moving = errors[: len(errors) - len(converged)]
-    assert all(b < a for a, b in zip(moving, moving[1:])), errors
+    assert all(b < a for a, b in zip(moving, moving[1:], strict=False)), errors
     assert converged, errors
 
 

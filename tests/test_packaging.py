@@ -17,7 +17,11 @@ def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
     result = subprocess.run(
         [sys.executable, "-m", "hatchling", "build", "-t", "wheel", "-d", str(out)],
-        cwd=REPO, capture_output=True, text=True, check=False, timeout=300,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=300,
     )
     assert result.returncode == 0, result.stderr
     (path,) = out.glob("retarget-*.whl")
@@ -41,8 +45,19 @@ def test_wheel_contains_both_packages_and_the_data(wheel):
 def test_installed_wheel_finds_its_model(wheel, tmp_path):
     target = tmp_path / "site"
     subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--no-deps", "--quiet", "--target", str(target), str(wheel)],
-        check=True, timeout=300,
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--no-deps",
+            "--quiet",
+            "--target",
+            str(target),
+            str(wheel),
+        ],
+        check=True,
+        timeout=300,
     )
     code = (
         "import retarget.resources as r, retarget.avatar as a;"
@@ -50,9 +65,13 @@ def test_installed_wheel_finds_its_model(wheel, tmp_path):
         "print(len(a.load_avatar().joints))"
     )
     result = subprocess.run(
-        [sys.executable, "-c", code], cwd=tmp_path, env={"PYTHONPATH": str(target), "MUJOCO_GL": "egl",
-                                                          "PATH": "/usr/bin:/bin"},
-        capture_output=True, text=True, check=False, timeout=120,
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env={"PYTHONPATH": str(target), "MUJOCO_GL": "egl", "PATH": "/usr/bin:/bin"},
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
     )
     assert result.returncode == 0, result.stderr
     assert int(result.stdout.strip()) == 47

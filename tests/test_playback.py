@@ -32,7 +32,9 @@ def _hand_gap(avatar, data) -> float:
     fromto = np.zeros(6)
     geoms = {s: [model.geom(f"{s}_{g}").id for g in ("palm", "fingers", "thumb")] for s in "rl"}
     return min(
-        mujoco.mj_geomDistance(model, data, i, j, 1.0, fromto) for i in geoms["r"] for j in geoms["l"]
+        mujoco.mj_geomDistance(model, data, i, j, 1.0, fromto)
+        for i in geoms["r"]
+        for j in geoms["l"]
     )
 
 
@@ -48,7 +50,7 @@ def test_clap_brings_the_hands_together_in_front_of_the_chest(avatar, shared_dat
     touching = np.flatnonzero(gaps < HANDS_TOUCH_M)
     assert gaps[0] > 0.3, "the hands start apart"
     assert touching.size >= 2, f"the hands never meet (closest {gaps.min() * 100:.1f} cm)"
-    after_first = gaps[touching[0]:]
+    after_first = gaps[touching[0] :]
     assert after_first.max() > 3 * HANDS_TOUCH_M, "they part again between claps"
     data = avatar.new_data(poses[touching[0]])
     hands = np.array([avatar.site_position(data, f"{s}_hand") for s in "rl"])

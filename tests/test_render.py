@@ -54,7 +54,9 @@ def test_mp4_is_h264_yuv420p_and_png_reads_back(avatar, tmp_path):
                 writer.write(frame)
     probe = subprocess.run(
         [imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(tmp_path / "a.mp4")],
-        capture_output=True, text=True, check=False,
+        capture_output=True,
+        text=True,
+        check=False,
     ).stderr
     assert "Video: h264" in probe and "yuv420p" in probe
     assert not list(tmp_path.glob(".*partial*"))

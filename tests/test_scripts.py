@@ -14,7 +14,12 @@ ENV = {**os.environ, "MUJOCO_GL": "egl"}
 def run_script(name: str, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, str(REPO / "scripts" / name), *args],
-        capture_output=True, text=True, env=ENV, timeout=600, check=False, cwd=REPO,
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=600,
+        check=False,
+        cwd=REPO,
     )
 
 

@@ -91,9 +91,7 @@ class Avatar:
         for joint in self.joints:
             if joint.name == name:
                 return joint
-        raise AvatarError(
-            f"unknown joint {name!r}; joints in avatar.xml: {[j.name for j in self.joints]}"
-        )
+        raise AvatarError(f"unknown joint {name!r}; joints in avatar.xml: {[j.name for j in self.joints]}")
 
     def keyframe(self, name: str) -> npt.NDArray[np.float64]:
         """A copy of the keyframe ``name``'s qpos."""
@@ -140,9 +138,7 @@ def _fapu_from_face(model: mujoco.MjModel, data: mujoco.MjData) -> Fapu:
             raise AvatarError(f"the avatar's face lacks the FAPU site {name!r} (avatar.xml)")
         return data.site_xpos[site_id]
 
-    irisd = np.mean(
-        [np.linalg.norm(pos(f"{s}_iris_top") - pos(f"{s}_iris_bottom")) for s in ("r", "l")]
-    )
+    irisd = np.mean([np.linalg.norm(pos(f"{s}_iris_top") - pos(f"{s}_iris_bottom")) for s in ("r", "l")])
     es = np.linalg.norm(pos("r_pupil") - pos("l_pupil"))
     eye_z = 0.5 * (pos("r_pupil")[2] + pos("l_pupil")[2])
     ens = eye_z - pos("nose_bottom")[2]
@@ -162,9 +158,11 @@ def _joint_specs(model: mujoco.MjModel, design: dict) -> tuple[JointSpec, ...]:
                 f"joint {jnt.name!r} of avatar.xml is not described in avatar.toml; "
                 "regenerate avatar.xml with `python -m retarget.avatar_builder`"
             )
-        kind = {mujoco.mjtJoint.mjJNT_HINGE: "hinge", mujoco.mjtJoint.mjJNT_SLIDE: "slide"}.get(
-            int(jnt.type[0])
-        )
+        kinds: dict[int, Literal["hinge", "slide"]] = {
+            int(mujoco.mjtJoint.mjJNT_HINGE): "hinge",
+            int(mujoco.mjtJoint.mjJNT_SLIDE): "slide",
+        }
+        kind = kinds.get(int(jnt.type[0]))
         if kind is None or kind != entry["kind"]:
             raise AvatarError(
                 f"joint {jnt.name!r} is a {jnt.type} joint in avatar.xml but "

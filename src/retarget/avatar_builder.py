@@ -81,7 +81,7 @@ class _BodyWriter:
 
     def open(self, name: str, pos_world: tuple[float, float, float]) -> None:
         parent = self.stack[-1]
-        rel = tuple(a - b for a, b in zip(pos_world, parent))
+        rel = tuple(a - b for a, b in zip(pos_world, parent, strict=True))
         self.xml.open("body", f'name="{name}" pos="{_fmt(*rel)}"')
         self.stack.append(pos_world)
         for joint in self.joints_by_body.pop(name, []):
@@ -95,7 +95,7 @@ class _BodyWriter:
         self.xml.leaf("geom", attrs)
 
     def site(self, name: str, pos_world: tuple[float, float, float], size: float = 0.005) -> None:
-        rel = tuple(a - b for a, b in zip(pos_world, self.stack[-1]))
+        rel = tuple(a - b for a, b in zip(pos_world, self.stack[-1], strict=True))
         self.xml.leaf("site", f'name="{name}" pos="{_fmt(*rel)}" size="{size:.4g}" group="4"')
 
     def _joint(self, joint: dict[str, Any]) -> None:
@@ -105,9 +105,7 @@ class _BodyWriter:
         if joint["kind"] == "hinge":
             lo, hi = joint["range_deg"]
             rng = _fmt(lo, hi)
-            self.xml.leaf(
-                "joint", f'name="{name}" type="hinge" axis="{axis}" range="{rng}" limited="true"'
-            )
+            self.xml.leaf("joint", f'name="{name}" type="hinge" axis="{axis}" range="{rng}" limited="true"')
         elif joint["kind"] == "slide":
             unit = self.fapu[_fap_unit_of(joint["fap"])]
             lo, hi = (v * unit / 1024.0 for v in joint["range_fapu"])
@@ -117,8 +115,7 @@ class _BodyWriter:
             )
         else:
             raise AvatarError(
-                f"joint {name!r} in avatar.toml has kind {joint['kind']!r}; "
-                "expected 'hinge' or 'slide'"
+                f"joint {name!r} in avatar.toml has kind {joint['kind']!r}; expected 'hinge' or 'slide'"
             )
 
 
@@ -188,9 +185,7 @@ def build_avatar_xml(height_m: float | None = None) -> str:
     _skeleton(writer, lm, face)
     xml.close("worldbody")
     if joints_by_body:
-        raise AvatarError(
-            f"avatar.toml names bodies the builder does not make: {sorted(joints_by_body)}"
-        )
+        raise AvatarError(f"avatar.toml names bodies the builder does not make: {sorted(joints_by_body)}")
     _keyframes(xml, design, writer.joint_order)
     xml.close("mujoco")
     return xml.text()
@@ -222,8 +217,7 @@ def _assets(xml: _Xml, design: dict[str, Any]) -> None:
         spec = "0.25" if name in ("skin", "lips") else "0.1"
         xml.leaf(
             "material",
-            f'name="{name}" rgba="{_fmt(*looks[name])}" specular="{spec}" shininess="0.2" '
-            'reflectance="0"',
+            f'name="{name}" rgba="{_fmt(*looks[name])}" specular="{spec}" shininess="0.2" reflectance="0"',
         )
     xml.leaf("material", 'name="pupil" rgba="0.02 0.02 0.02 1" specular="0.5"')
     xml.leaf("material", 'name="mouth" rgba="0.25 0.05 0.06 1" specular="0"')
@@ -339,10 +333,10 @@ def _head(w: _BodyWriter, lm: _Landmarks, face: dict[str, float]) -> None:
     lower_face = _Ellipsoid((0.0, y0 - 0.018 * s, mouth_z + 0.012 * s), (0.86 * hx, 0.078 * s, 0.062 * s))
     shapes = [cranium, lower_face]
     for name, e in (("head", cranium), ("lower_face", lower_face)):
+        rel = (e.centre[0], e.centre[1] - y0, e.centre[2] - skull_z)
         w.geom(
-            f'name="{name}" type="ellipsoid" size="{_fmt(*e.size)}" '
-            f'pos="{_fmt(*(a - b for a, b in zip(e.centre, (0.0, y0, skull_z))))}" material="skin" '
-            f"{BODY_COLLISION}"
+            f'name="{name}" type="ellipsoid" size="{_fmt(*e.size)}" pos="{_fmt(*rel)}" '
+            f'material="skin" {BODY_COLLISION}'
         )
     w.geom(
         f'name="hair" type="ellipsoid" size="{_fmt(hx * 1.06, hy * 1.0, 0.09 * s)}" '
@@ -406,9 +400,7 @@ def _eyes(
         # Upper eyelid: a skin shutter in front of the eyeball; sliding down one IRISD closes it.
         lid_half = iris_r + 0.0012 * s
         w.open(f"{side}_upper_eyelid", (ex, ey - 0.62 * eye_r, eye_z + iris_r + lid_half - 0.002 * s))
-        w.geom(
-            f'type="ellipsoid" size="{_fmt(0.95 * eye_r, 0.55 * eye_r, lid_half)}" material="skin"'
-        )
+        w.geom(f'type="ellipsoid" size="{_fmt(0.95 * eye_r, 0.55 * eye_r, lid_half)}" material="skin"')
         w.close()
         brow_z = eye_z + 0.021 * s
         for part, offset in (("inner", 0.45), ("outer", 1.3)):
@@ -441,7 +433,7 @@ def _mouth(
     chin_centre = (0.0, front + 0.036 * s, chin_z + 0.024 * s)
     w.geom(
         f'name="chin" type="ellipsoid" size="{_fmt(0.036 * s, 0.04 * s, 0.027 * s)}" '
-        f'pos="{_fmt(*(a - b for a, b in zip(chin_centre, hinge)))}" material="skin"'
+        f'pos="{_fmt(*(a - b for a, b in zip(chin_centre, hinge, strict=True)))}" material="skin"'
     )
     w.site("chin_tip", (0.0, chin_centre[1] - 0.037 * s, chin_z + 0.012 * s))
     w.open("lower_lip", (0.0, front + 0.001 * s, mouth_z - lip_r * 1.1))
@@ -521,7 +513,7 @@ def _keyframes(xml: _Xml, design: dict[str, Any], joint_order: list[dict[str, An
         for name in names:
             v = float(values.get(name, 0.0))
             qpos.append(math.radians(v) if by_name[name]["kind"] == "hinge" else v)
-        xml.leaf("key", f"name={quoteattr(key)} qpos=\"{_fmt(*qpos)}\"")
+        xml.leaf("key", f'name={quoteattr(key)} qpos="{_fmt(*qpos)}"')
     xml.close("keyframe")
 
 

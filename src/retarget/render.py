@@ -75,8 +75,7 @@ class AvatarRenderer:
             self._renderer = mujoco.Renderer(model, height=s.height, width=s.width)
         except Exception as err:  # mujoco raises plain Exceptions for GL failures
             raise RenderError(
-                f"cannot create an OpenGL context with MUJOCO_GL={os.environ.get('MUJOCO_GL')}: "
-                f"{err}"
+                f"cannot create an OpenGL context with MUJOCO_GL={os.environ.get('MUJOCO_GL')}: {err}"
             ) from err
         scene_flags = self._renderer.scene.flags
         scene_flags[mujoco.mjtRndFlag.mjRND_SHADOW] = s.shadows

@@ -96,9 +96,7 @@ def load(path: str | Path) -> RawFile:
         lines.append(TextLine(number, stripped, tuple(stripped.split())))
     if not lines:
         what = f"only {len(comments)} comment lines" if comments else "empty file"
-        raise FbaFormatError(
-            path, None, f"{what}: expected a header line '<version> <name> <fps> <nframes>'"
-        )
+        raise FbaFormatError(path, None, f"{what}: expected a header line '<version> <name> <fps> <nframes>'")
     return RawFile(path, tuple(comments), _parse_header(path, lines[0]), tuple(lines[1:]))
 
 
@@ -163,8 +161,7 @@ def parse_flags(raw: RawFile, line: TextLine, frame: int) -> list[bool]:
             raise FbaFormatError(
                 raw.path,
                 line.number,
-                f"expected the mask line of frame {frame} (0/1 flags), found {token!r} as "
-                f"flag {position}",
+                f"expected the mask line of frame {frame} (0/1 flags), found {token!r} as flag {position}",
             )
     return [token == "1" for token in line.tokens]
 

@@ -68,8 +68,7 @@ def _bap_ids(
         raise FbaFormatError(
             raw.path,
             line.number,
-            f"mask has {n_flags} flags; a BAP mask has 186 (version 3.0/3.1), 296 (3.2) or "
-            "295 (Greta) flags",
+            f"mask has {n_flags} flags; a BAP mask has 186 (version 3.0/3.1), 296 (3.2) or 295 (Greta) flags",
         )
     note = f"mask lines of {n_flags} flags read as 186 (VREng sweep-file generator)"
     if note not in quirks:
@@ -154,8 +153,7 @@ def parse_bap(raw: _text.RawFile, *, source_unit: str | None = None) -> FbaAnima
         why = "requested by the caller" if source_unit else "version 3.2 with a 186-flag mask"
         logger.info("%s: VREng degree file (%s), rotations converted to 1e-5 rad", raw.path, why)
         quirks.append(
-            f"VREng degree file ({why}): rotations stored as degrees*555.6, converted to "
-            "1e-5 rad (x pi)"
+            f"VREng degree file ({why}): rotations stored as degrees*555.6, converted to 1e-5 rad (x pi)"
         )
     return FbaAnimation(
         kind="bap",

@@ -79,6 +79,13 @@ class FbaMap:
         self.fap_mask = np.zeros(NUM_FAPS, dtype=bool)
         self.fap_mask[[fj.joint.fap - 1 for fj in self.fap_joints]] = True  # type: ignore[operator]
         self.fap_mask[[fap - 1 for fap in _HEAD_FAPS]] = True
+        # Per joint: where its value comes from on import (ids as plain ints).
+        self._bap_sources = [(j.qpos_index, (int(j.bap), *j.bap_sum)) for j in self.bap_joints if j.bap]
+        self._fap_sources = [
+            (fj.joint.qpos_index, (int(fj.joint.fap or 0), *fj.joint.fap_fallback), fj.scale)
+            for fj in self.fap_joints
+        ]
+        self._head_sources = [(j.qpos_index, int(j.fap_alt)) for j in avatar.joints if j.fap_alt]
 
     def _fap_joint(self, joint: JointSpec) -> _FapJoint:
         spec = FAPS[joint.fap - 1]  # type: ignore[operator]
@@ -128,20 +135,17 @@ class FbaMap:
 
     # -- import ---------------------------------------------------------------------------------
 
-    def apply_baps(
-        self, values: npt.ArrayLike, mask: npt.ArrayLike, qpos: npt.NDArray[np.float64]
-    ) -> None:
+    def apply_baps(self, values: npt.ArrayLike, mask: npt.ArrayLike, qpos: npt.NDArray[np.float64]) -> None:
         """Set the joints of ``qpos`` (in place) from one frame of BAPs [1e-5 rad].
 
         A joint is set when its BAP or one of its ``bap_sum`` BAPs is masked; the masked ones add.
         """
         v = np.asarray(values, dtype=np.float64)
         m = np.asarray(mask, dtype=bool)
-        for j in self.bap_joints:
-            ids = (j.bap, *j.bap_sum)
-            present = [i for i in ids if m[i - 1]]  # type: ignore[operator]
+        for qpos_index, ids in self._bap_sources:
+            present = [i for i in ids if m[i - 1]]
             if present:
-                qpos[j.qpos_index] = sum(v[i - 1] for i in present) * AU_RAD
+                qpos[qpos_index] = sum(v[i - 1] for i in present) * AU_RAD
 
     def apply_faps(
         self,
@@ -154,21 +158,14 @@ class FbaMap:
         """Set the face joints (and, unless the BAPs drive the neck, the head) from FAPs."""
         v = np.asarray(values, dtype=np.float64)
         m = np.asarray(mask, dtype=bool)
-        for fj in self.fap_joints:
-            fap = fj.joint.fap
-            source = (
-                fap
-                if m[fap - 1]
-                else next(  # type: ignore[operator]
-                    (f for f in fj.joint.fap_fallback if m[f - 1]), None
-                )
-            )
+        for qpos_index, ids, scale in self._fap_sources:
+            source = next((i for i in ids if m[i - 1]), None)  # own FAP first, then fallbacks
             if source is not None:
-                qpos[fj.joint.qpos_index] = v[source - 1] * fj.scale
+                qpos[qpos_index] = v[source - 1] * scale
         if not neck_from_baps:
-            for j in self.avatar.joints:
-                if j.fap_alt is not None and m[j.fap_alt - 1]:
-                    qpos[j.qpos_index] = v[j.fap_alt - 1] * AU_RAD
+            for qpos_index, fap in self._head_sources:
+                if m[fap - 1]:
+                    qpos[qpos_index] = v[fap - 1] * AU_RAD
 
     def clip(self, qpos: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
         """Clip ``qpos`` to the joint limits in place; returns which entries were clipped."""
@@ -208,18 +205,21 @@ def animation_to_poses(
     poses = np.empty((n, avatar.model.nq))
     q = avatar.rest_qpos
     clipped = np.zeros(avatar.model.nq, dtype=np.int64)
-    neck_bap_ids = [
-        i
-        for j in avatar.joints
-        if j.name.startswith(("vc4_", "skullbase_"))
-        for i in (j.bap, *j.bap_sum)
-    ]
+    neck_bap_index = np.array(
+        [
+            i - 1
+            for j in avatar.joints
+            if j.bap is not None and j.name.startswith(("vc4_", "skullbase_"))
+            for i in (j.bap, *j.bap_sum)
+        ],
+        dtype=np.intp,
+    )
     for k in range(n):
         neck_from_baps = False
         if bap is not None:
             kb = min(k, bap.values.shape[0] - 1)
             fmap.apply_baps(bap.values[kb], bap.mask[kb], q)
-            neck_from_baps = bool(bap.mask[kb, [i - 1 for i in neck_bap_ids]].any())
+            neck_from_baps = bool(bap.mask[kb][neck_bap_index].any())
         if fap is not None:
             kf = min(k, fap.values.shape[0] - 1)
             fmap.apply_faps(fap.values[kf], fap.mask[kf], q, neck_from_baps=neck_from_baps)
@@ -231,9 +231,7 @@ def animation_to_poses(
         frames=n,
     )
     if report.total:
-        logger.info(
-            "clipped %d joint values to the avatar's limits: %s", report.total, report.clipped
-        )
+        logger.info("clipped %d joint values to the avatar's limits: %s", report.total, report.clipped)
     return poses, report
 
 
@@ -246,14 +244,10 @@ def poses_to_animations(
         raise FbaError(f"poses must be (n_frames, {avatar.model.nq}); got {q.shape}")
     fmap = fba_map(avatar)
     bap_values = (
-        np.stack([fmap.pose_to_baps(row) for row in q])
-        if len(q)
-        else np.zeros((0, NUM_BAPS), np.int64)
+        np.stack([fmap.pose_to_baps(row) for row in q]) if len(q) else np.zeros((0, NUM_BAPS), np.int64)
     )
     fap_values = (
-        np.stack([fmap.pose_to_faps(row) for row in q])
-        if len(q)
-        else np.zeros((0, NUM_FAPS), np.int64)
+        np.stack([fmap.pose_to_faps(row) for row in q]) if len(q) else np.zeros((0, NUM_FAPS), np.int64)
     )
     bap = FbaAnimation(
         kind="bap",

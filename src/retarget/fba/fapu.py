@@ -78,9 +78,7 @@ class Fapu:
             return AU_RAD
         if name in _DISTANCE_UNITS:
             return getattr(self, name.lower()) / FAPU_DIVISOR
-        raise FbaError(
-            f"unknown FAP unit {name!r}; FAP units are {', '.join(_DISTANCE_UNITS)} and AU"
-        )
+        raise FbaError(f"unknown FAP unit {name!r}; FAP units are {', '.join(_DISTANCE_UNITS)} and AU")
 
     def fap_unit(self, fap_id: int) -> float:
         """The unit of one FAP value [m per unit, or rad per unit for the angular FAPs].

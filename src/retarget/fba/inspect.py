@@ -145,8 +145,7 @@ def _selection_lines(anim: FbaAnimation) -> list[str]:
             continue
         counts = Counter(int(i) for i in table[masked, 0])
         used = ", ".join(
-            f"{names[i] if 0 <= i < len(names) else f'#{i}'!r} x{n}"
-            for i, n in sorted(counts.items())
+            f"{names[i] if 0 <= i < len(names) else f'#{i}'!r} x{n}" for i, n in sorted(counts.items())
         )
         lines.append(f"  {label}: {int(masked.sum())} frames; select1: {used}")
     return lines

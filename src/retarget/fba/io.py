@@ -101,9 +101,7 @@ class FbaAnimation:
         except (TypeError, ValueError):
             fps = math.nan
         if not (math.isfinite(fps) and fps > 0):
-            raise FbaError(
-                f"FbaAnimation.fps must be a positive frame rate [frames/s], got {self.fps!r}"
-            )
+            raise FbaError(f"FbaAnimation.fps must be a positive frame rate [frames/s], got {self.fps!r}")
         n_params = _KINDS[self.kind]
         values = _frozen_int_array("values", self.values, 2)
         n_frames = values.shape[0]
@@ -139,8 +137,7 @@ class FbaAnimation:
         unit = self.source_unit or BAP_UNIT_STANDARD
         if unit not in (BAP_UNIT_STANDARD, BAP_UNIT_VRENG_DEGREES):
             raise FbaError(
-                f"BAP source_unit must be {BAP_UNIT_STANDARD!r} or {BAP_UNIT_VRENG_DEGREES!r}, "
-                f"got {unit!r}"
+                f"BAP source_unit must be {BAP_UNIT_STANDARD!r} or {BAP_UNIT_VRENG_DEGREES!r}, got {unit!r}"
             )
         object.__setattr__(self, "source_unit", unit)
 
@@ -151,9 +148,7 @@ class FbaAnimation:
                 name, np.zeros((n_frames, width), np.int64) if given is None else given, 2
             )
             if array.shape != (n_frames, width):
-                raise FbaError(
-                    f"FAP {name} must have shape ({n_frames}, {width}), got {array.shape}"
-                )
+                raise FbaError(f"FAP {name} must have shape ({n_frames}, {width}), got {array.shape}")
             object.__setattr__(self, name, array)
         if self.source_unit not in ("", FAP_UNIT):
             raise FbaError(f"FAP source_unit must be {FAP_UNIT!r}, got {self.source_unit!r}")

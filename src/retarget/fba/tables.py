@@ -140,12 +140,7 @@ class FapSpec:
 
 
 def _read_rows(filename: str) -> list[dict[str, str]]:
-    text = (
-        resources.files("retarget.fba")
-        .joinpath("data")
-        .joinpath(filename)
-        .read_text(encoding="utf-8")
-    )
+    text = resources.files("retarget.fba").joinpath("data").joinpath(filename).read_text(encoding="utf-8")
     return list(csv.DictReader(io.StringIO(text)))
 
 
@@ -230,9 +225,7 @@ def _lookup(name: str, table: dict[str, _Spec], what: str) -> _Spec:
         return by_lower[name.lower()]
     close = difflib.get_close_matches(name.lower(), list(by_lower), n=5, cutoff=0.6)
     suggestion = (
-        f"did you mean {', '.join(repr(by_lower[c].name) for c in close)}?"
-        if close
-        else "no close match"
+        f"did you mean {', '.join(repr(by_lower[c].name) for c in close)}?" if close else "no close match"
     )
     raise FbaError(
         f"unknown {what} name {name!r}; {suggestion} "

@@ -93,9 +93,7 @@ def build_arm_model(avatar: Avatar, xml_path: str | None = None) -> ArmModel:
     names = tuple(model.joint(i).name for i in range(model.njnt))
     full_index = np.array([avatar.joint(n).qpos_index for n in names], dtype=np.intp)
     side_dofs = {
-        side: np.array(
-            [model.joint(f"{prefix}_{dof}").dofadr[0] for dof in ARM_DOFS], dtype=np.intp
-        )
+        side: np.array([model.joint(f"{prefix}_{dof}").dofadr[0] for dof in ARM_DOFS], dtype=np.intp)
         for side, prefix in (("right", "r"), ("left", "l"))
     }
     for site in HAND_SITES.values():

@@ -43,7 +43,7 @@ def arm_seeds(
     p = np.asarray(target_from_shoulder, dtype=np.float64)
     L1, L2 = upper_arm_m, forearm_m
     r = float(np.clip(np.linalg.norm(p), abs(L1 - L2) + 1e-6, L1 + L2 - 1e-6))
-    direction = p / max(np.linalg.norm(p), 1e-9)
+    direction = p / max(float(np.linalg.norm(p)), 1e-9)
     cos_elbow = (r * r - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)
     elbow = float(np.arccos(np.clip(cos_elbow, -1.0, 1.0)))  # 0 = straight
     # Angle at the shoulder between the target line and the upper arm.

@@ -189,8 +189,7 @@ class HandIK:
         self.relaxed_steps = 0  # QP steps that needed a limit dropped (infeasible otherwise)
         self.backtracked_steps = 0  # steps shortened so that no arm geom entered the body
         self._site_ids = {
-            side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, HAND_SITES[side])
-            for side in SIDES
+            side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, HAND_SITES[side]) for side in SIDES
         }
         self._shoulder_ids = {
             side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.arms.shoulder_body[side])
@@ -244,9 +243,7 @@ class HandIK:
         data = self.configuration.data
         return {
             side: float(
-                np.linalg.norm(
-                    data.site_xpos[self._site_ids[side]] - data.xpos[self._shoulder_ids[side]]
-                )
+                np.linalg.norm(data.site_xpos[self._site_ids[side]] - data.xpos[self._shoulder_ids[side]])
             )
             for side in SIDES
         }
@@ -354,7 +351,6 @@ class HandIK:
         return shoulder + offset * (limit / dist), True
 
     def _iterate(self, tasks: list[mink.Task], iterations: int) -> int:
-        s = self.settings
         done = 0
         for _ in range(iterations):
             velocity = self._solve_qp(tasks)
@@ -365,8 +361,11 @@ class HandIK:
         return done
 
     def _penetrating(self) -> bool:
-        """True when a forearm/hand geom overlaps the body (MuJoCo's collision filter pairs exactly
-        the arm and body geoms, see their contype/conaffinity in the MJCF)."""
+        """True when a forearm/hand geom overlaps the body.
+
+        MuJoCo's collision filter pairs exactly the arm and body geoms (their contype/conaffinity
+        in the MJCF).
+        """
         mujoco.mj_collision(self.arms.model, self.configuration.data)
         return self.configuration.data.ncon > 0
 
@@ -502,15 +501,19 @@ class HandIK:
                 state.stuck_frames = 0
                 if self._error(side, target) < before - 1e-6:
                     reseeded.add(side)
-                    logger.debug("re-seeded the %s arm: %.3f -> %.3f m", side, before,
-                                 self._error(side, target))
+                    logger.debug(
+                        "re-seeded the %s arm: %.3f -> %.3f m",
+                        side,
+                        before,
+                        self._error(side, target),
+                    )
         hands = {}
         for side in SIDES:
             position = self.hand_position(side)
-            target = pursued.get(side)
-            if target is None:
+            if side not in pursued:
                 hands[side] = HandResult(HandStatus.FREE, 0.0, None, None, position)
                 continue
+            target = pursued[side]
             error = float(np.linalg.norm(position - target))
             if side in reseeded:
                 status = HandStatus.RESEEDED
