@@ -33,7 +33,7 @@
     <geom name="backdrop" type="plane" size="4 4 0.1" pos="0 1 1.5" euler="90 0 0" material="backdrop" group="1"/>
     <camera name="front" pos="0 -2.1 1.28" xyaxes="1 0 0 0 0 1" fovy="42"/>
     <!-- the paper's operator camera: 0.4 m above the head, looking down 30 deg -->
-    <camera name="operator" pos="0 -1.2 2.15" xyaxes="1 0 0 0 0.5 0.866025" fovy="55"/>
+    <camera name="operator" pos="0 -1.3 2.15" xyaxes="1 0 0 0 0.5 0.866025" fovy="60"/>
     <body name="sacrum" pos="0 0 0.9275">
       <geom name="pelvis" type="ellipsoid" size="0.167125 0.1085 0.105" pos="0 0.00875 0.035" material="trousers" contype="1" conaffinity="2"/>
       <body name="l3" pos="0 0 0.0875">

@@ -16,6 +16,7 @@ import numpy as np
 from retarget.avatar import load_avatar
 from retarget.fba import write_bap, write_fap
 from retarget.fba.conversion import poses_to_animations
+from retarget.keyframes import sample_keyframes
 
 FPS = 25.0
 OUT = Path(__file__).resolve().parents[1] / "src" / "retarget" / "gestures"
@@ -40,36 +41,6 @@ GREETING = [
 ]  # fmt: skip
 
 
-def render_keyframes(keys: list[tuple[float, dict[str, float]]]) -> np.ndarray:
-    """Poses (n, nq) sampled at FPS with cosine easing between keyframes."""
-    avatar = load_avatar()
-    rest = avatar.rest_qpos
-    key_q = []
-    for _, values in keys:
-        q = rest.copy()
-        for name, value in values.items():
-            joint = avatar.joint(name)
-            if joint.kind == "hinge":
-                q[joint.qpos_index] = np.radians(value)
-            else:  # face slide joints: value in the FAPU of the joint's FAP
-                from retarget.fba.tables import FAPS
-
-                q[joint.qpos_index] = value * avatar.fapu.unit(FAPS[joint.fap - 1].units)
-        key_q.append(q)
-    times = np.array([t for t, _ in keys])
-    t = np.arange(0.0, times[-1] + 1e-9, 1.0 / FPS)
-    poses = np.empty((len(t), len(rest)))
-    for k, tk in enumerate(t):
-        i = min(np.searchsorted(times, tk, side="right") - 1, len(times) - 2)
-        u = (tk - times[i]) / (times[i + 1] - times[i])
-        w = 0.5 - 0.5 * np.cos(np.pi * np.clip(u, 0.0, 1.0))
-        poses[k] = (1 - w) * key_q[i] + w * key_q[i + 1]
-    lo, hi = avatar.lower_upper()
-    if np.any(poses < lo - 1e-9) or np.any(poses > hi + 1e-9):
-        raise SystemExit("a gesture keyframe leaves the joint limits")
-    return poses
-
-
 def main(argv: list[str] | None = None) -> None:
     """Write every gesture (into ``--out``, default the package's gestures folder)."""
     import argparse
@@ -80,7 +51,7 @@ def main(argv: list[str] | None = None) -> None:
     avatar = load_avatar()
     out.mkdir(parents=True, exist_ok=True)
     for name, keys in {"greeting": GREETING}.items():
-        poses = render_keyframes(keys)
+        poses = sample_keyframes(avatar, keys, fps=FPS)
         bap, fap = poses_to_animations(avatar, poses, fps=FPS, name=name)
         print(write_bap(bap, out / f"{name}.bap", version="3.2"))
         print(write_fap(fap, out / f"{name}.fap"))

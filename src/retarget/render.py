@@ -89,7 +89,9 @@ class AvatarRenderer:
         """Names of the model's cameras."""
         return list(self._camera_names)
 
-    def render(self, data: mujoco.MjData, camera: str = "front") -> npt.NDArray[np.uint8]:
+    def render(
+        self, data: mujoco.MjData, camera: str = "front", *, option: mujoco.MjvOption | None = None
+    ) -> npt.NDArray[np.uint8]:
         """Render one RGB frame of ``data``'s current pose.
 
         ``data`` must hold up-to-date kinematics (``mj_kinematics`` or ``mj_forward``); lights and
@@ -98,6 +100,7 @@ class AvatarRenderer:
         Args:
             data: the pose to draw.
             camera: a camera name of the model.
+            option: visualisation options (e.g. geom groups to hide); default MuJoCo's.
 
         Returns:
             (height, width, 3) RGB image; the buffer is reused: copy it to keep it.
@@ -105,7 +108,7 @@ class AvatarRenderer:
         if camera not in self._camera_names:
             raise RenderError(f"unknown camera {camera!r}; cameras in the model: {self._camera_names}")
         mujoco.mj_camlight(self.model, data)
-        self._renderer.update_scene(data, camera=camera)
+        self._renderer.update_scene(data, camera=camera, scene_option=option)
         self._renderer.render(out=self._pixels)
         return self._pixels
 
