@@ -99,13 +99,12 @@ def match_hands(
             if blob.label == head_label or not blob.box.overlaps(pred.search):
                 continue
             cx, cy = blob.centroid
-            cost = (
-                blob.box.distance_to(px, py) + 0.1 * ((cx - px) ** 2 + (cy - py) ** 2) ** 0.5
-            ) / scale
+            cost = (blob.box.distance_to(px, py) + 0.1 * ((cx - px) ** 2 + (cy - py) ** 2) ** 0.5) / scale
             opts.append((cost, blob))
         options[side] = opts
     sides = list(options)
-    best_cost, best_choice = float("inf"), tuple(None for _ in sides)
+    best_cost = float("inf")
+    best_choice: tuple[Blob | None, ...] = tuple(None for _ in sides)
     for combo in itertools.product(*(options[s] for s in sides)):
         cost = sum(c for c, _ in combo)
         blobs = [b for _, b in combo if b is not None]
@@ -114,11 +113,11 @@ def match_hands(
         if cost < best_cost:
             best_cost, best_choice = cost, tuple(b for _, b in combo)
     result: dict[str, HandMatch] = {}
-    for side, blob in zip(sides, best_choice):
-        others = [b for s, b in zip(sides, best_choice) if s != side and b is not None]
-        if blob is not None:
-            shared = any(o.label == blob.label for o in others)
-            result[side] = HandMatch(MatchKind.SHARED if shared else MatchKind.OWN, blob)
+    for side, choice in zip(sides, best_choice, strict=True):
+        others = [b for s, b in zip(sides, best_choice, strict=True) if s != side and b is not None]
+        if choice is not None:
+            shared = any(o.label == choice.label for o in others)
+            result[side] = HandMatch(MatchKind.SHARED if shared else MatchKind.OWN, choice)
         elif head_label and predictions[side].box.overlaps(head_box):
             result[side] = HandMatch(MatchKind.ON_FACE)
         else:

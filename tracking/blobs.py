@@ -7,7 +7,7 @@ Coordinates follow OpenCV: pixel ``(row i, column j)`` has its centre at ``x = j
 
 - :func:`recognise_blobs` sub-samples the frame by an integer factor ``f`` (cell ``(i, j)`` of the
   small image covers full-resolution pixels ``[j f, (j + 1) f) x [i f, (i + 1) f)`` and is sampled
-  at its centre), segments skin there, cleans the mask and labels its connected components.
+  at pixel ``j f + f // 2``), segments skin there, cleans the mask and labels its connected components.
 - :func:`grow_region` segments at full resolution, but only inside a box, and keeps the skin pixels
   that belong to chosen sub-sampled blobs (dilated by one cell): the blobs are the seeds, the
   full-resolution skin test decides the pixels.
@@ -70,6 +70,7 @@ class BlobMap:
         mask: (h, w) uint8 cleaned skin mask of the small image, 255 = skin.
         labels: (h, w) int32 connected-component labels of ``mask``, 0 = background.
         blobs: the components of at least the minimum area, largest first.
+        label_cells: (n_labels,) number of small-image cells of each label (index 0: background).
     """
 
     factor: int
@@ -78,6 +79,7 @@ class BlobMap:
     mask: npt.NDArray[np.uint8]
     labels: npt.NDArray[np.int32]
     blobs: tuple[Blob, ...]
+    label_cells: npt.NDArray[np.int32]
 
     def seed_mask(self, labels: Sequence[int], roi: Box, stride: int = 1) -> npt.NDArray[np.uint8]:
         """Mask over ``roi`` of the cells of the given blobs, dilated by one cell.
@@ -101,19 +103,15 @@ class BlobMap:
             sel = np.isin(cells, np.asarray(labels)).astype(np.uint8)
         sel = cv2.dilate(sel, _DILATE_3x3) * np.uint8(255)
         if stride == 1:
-            big = cv2.resize(
-                sel, (sel.shape[1] * f, sel.shape[0] * f), interpolation=cv2.INTER_NEAREST
-            )
+            big = cv2.resize(sel, (sel.shape[1] * f, sel.shape[0] * f), interpolation=cv2.INTER_NEAREST)
             ox, oy = roi.x0 - sx0 * f, roi.y0 - sy0 * f
             out = np.zeros((roi.height, roi.width), np.uint8)
             part = big[oy : oy + roi.height, ox : ox + roi.width]
             out[: part.shape[0], : part.shape[1]] = part
             return out
-        rows = np.arange(roi.y0, roi.y1, stride) // f - sy0
-        cols = np.arange(roi.x0, roi.x1, stride) // f - sx0
-        rows = np.clip(rows, 0, sel.shape[0] - 1)
-        cols = np.clip(cols, 0, sel.shape[1] - 1)
-        return np.ascontiguousarray(sel[np.ix_(rows, cols)])
+        rows = np.clip(np.arange(roi.y0, roi.y1, stride) // f - sy0, 0, sel.shape[0] - 1)
+        cols = np.clip(np.arange(roi.x0, roi.x1, stride) // f - sx0, 0, sel.shape[1] - 1)
+        return sel.take(rows, axis=0).take(cols, axis=1)
 
 
 def recognise_blobs(
@@ -137,15 +135,15 @@ def recognise_blobs(
     height, width = frame_bgr.shape[:2]
     sw, sh = max(width // factor, 1), max(height // factor, 1)
     if factor > 1:
-        small = cv2.resize(frame_bgr, (sw, sh), interpolation=cv2.INTER_NEAREST_EXACT)
+        small = np.asarray(cv2.resize(frame_bgr, (sw, sh), interpolation=cv2.INTER_NEAREST_EXACT), np.uint8)
     else:
         small = frame_bgr
     mask = clean_mask(skin_mask(small, config), config)
-    count, labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
+    count, raw_labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
         mask, connectivity=8, ltype=cv2.CV_32S, ccltype=cv2.CCL_GRANA
     )
     cell = float(factor * factor)
-    half = (factor - 1) / 2.0
+    half = float(factor // 2)  # INTER_NEAREST_EXACT samples pixel j * f + f // 2
     keep = np.nonzero(stats[1:, cv2.CC_STAT_AREA] * cell >= min_area_px)[0] + 1
     blobs = []
     for label in keep.tolist():
@@ -161,7 +159,9 @@ def recognise_blobs(
             )
         )
     blobs.sort(key=lambda b: -b.area_px)
-    return BlobMap(factor, width, height, mask, labels, tuple(blobs))
+    cells = np.ascontiguousarray(stats[:, cv2.CC_STAT_AREA], dtype=np.int32)
+    labels = np.asarray(raw_labels, np.int32)
+    return BlobMap(factor, width, height, mask, labels, tuple(blobs), cells)
 
 
 @dataclass(frozen=True)
@@ -227,6 +227,8 @@ class Region:
 
     def within(self, box: Box) -> Region:
         """The part of the region inside ``box``."""
+        if self.is_empty or self.box.intersection(box) == self.box:
+            return self
         rows, cols = self._cells(box)
         mask = np.zeros_like(self.mask)
         mask[rows, cols] = self.mask[rows, cols]
@@ -257,9 +259,7 @@ class Region:
         k = max(1, int(np.sqrt(cells / max(max_points, 1))))
         ys, xs = np.nonzero(self.mask[::k, ::k])
         step = k * self.stride
-        return np.column_stack(
-            (xs * step + self.roi.x0, ys * step + self.roi.y0)
-        ).astype(np.float64)
+        return np.column_stack((xs * step + self.roi.x0, ys * step + self.roi.y0)).astype(np.float64)
 
 
 def grow_region(
@@ -292,7 +292,14 @@ def grow_region(
     if roi.is_empty or not labels:
         return Region(roi, np.zeros((0, 0), np.uint8), 1, 0.0, _NAN2, EMPTY_BOX)
     stride = max(1, -(-min(roi.width, roi.height) // max(max_side_px, 1)))
-    view = frame_bgr[roi.y0 : roi.y1 : stride, roi.x0 : roi.x1 : stride]
+    view = frame_bgr[roi.y0 : roi.y1, roi.x0 : roi.x1]
+    if stride > 1:  # sample every stride-th pixel; resizing is faster than a strided view
+        w, h = roi.width // stride, roi.height // stride
+        roi = Box(roi.x0, roi.y0, roi.x0 + w * stride, roi.y0 + h * stride)
+        view = np.asarray(
+            cv2.resize(view[: h * stride, : w * stride], (w, h), interpolation=cv2.INTER_NEAREST),
+            np.uint8,
+        )
     mask = skin_mask(view, config)
     cv2.bitwise_and(mask, blob_map.seed_mask(labels, roi, stride), dst=mask)
     region = Region.from_mask(roi, mask, stride)

@@ -48,9 +48,7 @@ class BlobConfig:
 
     def __post_init__(self) -> None:
         if self.small_long_side_px < 16:
-            raise ConfigError(
-                f"blobs.small_long_side_px must be >= 16, got {self.small_long_side_px}"
-            )
+            raise ConfigError(f"blobs.small_long_side_px must be >= 16, got {self.small_long_side_px}")
         if not 0 <= self.min_area_frac < 1:
             raise ConfigError(f"blobs.min_area_frac must be in [0, 1), got {self.min_area_frac}")
 
@@ -84,9 +82,7 @@ class TrackerConfig:
         sections = {f.name: f for f in dataclasses.fields(cls)}
         unknown = sorted(set(values) - set(sections))
         if unknown:
-            raise ConfigError(
-                f"unknown tracker config sections {unknown}; valid: {sorted(sections)}"
-            )
+            raise ConfigError(f"unknown tracker config sections {unknown}; valid: {sorted(sections)}")
         kwargs: dict[str, Any] = {}
         for name, value in values.items():
             default = cls.__dataclass_fields__[name].default_factory  # type: ignore[misc]

@@ -24,7 +24,7 @@ from tracking.blobs import Region
 from tracking.box import Box
 from tracking.exceptions import ConfigError
 
-__all__ = ["FaceFeatureTracker", "FeatureConfig", "FeatureStep"]
+__all__ = ["FaceFeatureTracker", "FeatureConfig", "FeatureStep", "column_median"]
 
 
 @dataclass(frozen=True)
@@ -47,8 +47,8 @@ class FeatureConfig:
         max_patch_error: largest LK patch difference of a kept feature [grey level, 0-255].
     """
 
-    max_features: int = 40
-    min_features: int = 15
+    max_features: int = 32
+    min_features: int = 12
     use_harris: bool = True
     harris_k: float = 0.04
     quality_level: float = 0.01
@@ -57,7 +57,7 @@ class FeatureConfig:
     work_face_height_px: int = 100
     margin: float = 0.25
     lk_window_px: int = 9
-    lk_levels: int = 2
+    lk_levels: int = 1
     max_fb_error_px: float = 0.6
     max_patch_error: float = 14.0
 
@@ -104,11 +104,22 @@ class FeatureStep:
         """Median (dx, dy) of the tracked features [px]; (0, 0) when none."""
         if self.tracked == 0:
             return (0.0, 0.0)
-        d = np.median(self.current_px - self.previous_px, axis=0)
+        d = column_median(self.current_px - self.previous_px)
         return (float(d[0]), float(d[1]))
 
 
 _EMPTY = np.zeros((0, 2), np.float64)
+_LK_CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 15, 0.03)
+
+
+def column_median(values: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Median of each column of a non-empty (n, k) array (``np.median`` without its overhead)."""
+    n = len(values)
+    k = n // 2
+    if n % 2:
+        return np.partition(values, k, axis=0)[k]
+    part = np.partition(values, [k - 1, k], axis=0)
+    return (part[k - 1] + part[k]) / 2.0
 
 
 class FaceFeatureTracker:
@@ -120,18 +131,13 @@ class FaceFeatureTracker:
 
     def __init__(self, config: FeatureConfig | None = None) -> None:
         self.config = config or FeatureConfig()
-        c = self.config
-        self._lk = dict(
-            winSize=(c.lk_window_px, c.lk_window_px),
-            maxLevel=c.lk_levels,
-            criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 15, 0.03),
-        )
         self.reset()
 
     def reset(self) -> None:
         """Forget all features and the previous crop."""
         self._crop: npt.NDArray[np.uint8] | None = None
         self._grey: npt.NDArray[np.uint8] | None = None
+        self._grey_frame: object = None
         self._roi = Box(0, 0, 0, 0)
         self._scale = 1.0
         self._points = _EMPTY
@@ -151,11 +157,11 @@ class FaceFeatureTracker:
             The surviving features before and now; they become the current features.
         """
         previous, current = _EMPTY, _EMPTY
-        self._grey = None
+        self._grey, self._grey_frame = None, None
         if self._crop is not None and len(self._points) > 0 and not self._roi.is_empty:
             grey = self._grey_crop(frame_bgr, self._roi, self._scale)
             previous, current = self._track(grey)
-            self._grey = grey
+            self._grey, self._grey_frame = grey, frame_bgr
         self._points = current
         return FeatureStep(previous, current)
 
@@ -186,6 +192,7 @@ class FaceFeatureTracker:
         inner = inner.clipped(width, height)
         keep = (
             self._grey is not None
+            and self._grey_frame is frame_bgr
             and not self._roi.is_empty
             and inner.intersection(self._roi) == inner
             and abs(scale / self._scale - 1.0) < 0.15
@@ -200,7 +207,7 @@ class FaceFeatureTracker:
                 return 0
             self._roi, self._scale = roi, scale
             self._crop = self._grey_crop(frame_bgr, roi, scale)
-        self._grey = None
+        self._grey, self._grey_frame = None, None
         self._points = self._points[_inside(self._points, head_box)]
         if len(self._points) < c.min_features:
             self._detect(head_box, face)
@@ -208,11 +215,14 @@ class FaceFeatureTracker:
 
     def _grey_crop(self, frame: npt.NDArray[np.uint8], roi: Box, scale: float) -> npt.NDArray:
         step = max(1, int(1.0 / scale))
-        view = frame[roi.y0 : roi.y1 : step, roi.x0 : roi.x1 : step]
+        view = frame[roi.y0 : roi.y1, roi.x0 : roi.x1]
+        if step > 1:  # decimate before the colour conversion; faster than a strided view
+            small = (max(roi.width // step, 1), max(roi.height // step, 1))
+            view = np.asarray(cv2.resize(view, small, interpolation=cv2.INTER_NEAREST), np.uint8)
         grey = cv2.cvtColor(view, cv2.COLOR_BGR2GRAY)
         size = (max(int(round(roi.width * scale)), 1), max(int(round(roi.height * scale)), 1))
         if (grey.shape[1], grey.shape[0]) != size:
-            grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
+            grey = np.asarray(cv2.resize(grey, size, interpolation=cv2.INTER_AREA), np.uint8)
         return grey
 
     def _to_work(self, points: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
@@ -227,8 +237,14 @@ class FaceFeatureTracker:
         if self._crop is None or grey.shape != self._crop.shape:
             return _EMPTY, _EMPTY
         p0 = self._to_work(self._points)
-        p1, st1, err = cv2.calcOpticalFlowPyrLK(self._crop, grey, p0, None, **self._lk)
-        back, st2, _ = cv2.calcOpticalFlowPyrLK(grey, self._crop, p1, None, **self._lk)
+        c = self.config
+        win = (c.lk_window_px, c.lk_window_px)
+        p1, st1, err = cv2.calcOpticalFlowPyrLK(
+            self._crop, grey, p0, None, winSize=win, maxLevel=c.lk_levels, criteria=_LK_CRITERIA
+        )
+        back, st2, _ = cv2.calcOpticalFlowPyrLK(
+            grey, self._crop, p1, None, winSize=win, maxLevel=c.lk_levels, criteria=_LK_CRITERIA
+        )
         fb = np.linalg.norm((back - p0).reshape(-1, 2), axis=1)
         h, w = grey.shape
         q = p1.reshape(-1, 2)
@@ -271,8 +287,8 @@ class FaceFeatureTracker:
         if y1 > y0 and x1 > x0:
             mask[y0:y1, x0:x1] = scaled[y0 - oy : y1 - oy, x0 - ox : x1 - ox]
         side = max(3, int(round(0.08 * self.config.work_face_height_px)) | 1)
-        mask = cv2.dilate(mask, np.ones((side, side), np.uint8))
-        return cv2.bitwise_and(mask, box_mask)
+        grown = cv2.dilate(mask, np.ones((side, side), np.uint8))
+        return np.asarray(cv2.bitwise_and(grown, box_mask), np.uint8)
 
     def _detect(self, head_box: Box, face: Region | None) -> None:
         crop = self._crop
@@ -297,7 +313,8 @@ class FaceFeatureTracker:
             k=c.harris_k,
         )
         if corners is not None and len(corners) > 0:
-            self._points = np.vstack((self._points, self._to_full(corners)))
+            found = np.asarray(corners, np.float32)
+            self._points = np.vstack((self._points, self._to_full(found)))
 
 
 def _inside(points: npt.NDArray[np.float64], box: Box) -> npt.NDArray[np.bool_]:

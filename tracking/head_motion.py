@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tracking.exceptions import ConfigError
-from tracking.features import FeatureStep
+from tracking.features import FeatureStep, column_median
 
 __all__ = ["HeadMotion", "HeadMotionConfig", "HeadMotionEstimator"]
 
@@ -60,13 +60,11 @@ class HeadMotionConfig:
     def __post_init__(self) -> None:
         if not self.gamma_deg_per_face_width > 0:
             raise ConfigError(
-                "head_motion.gamma_deg_per_face_width must be > 0 [deg], got "
-                f"{self.gamma_deg_per_face_width}"
+                f"head_motion.gamma_deg_per_face_width must be > 0 [deg], got {self.gamma_deg_per_face_width}"
             )
         if self.gamma_deg_per_px is not None and not self.gamma_deg_per_px > 0:
             raise ConfigError(
-                f"head_motion.gamma_deg_per_px must be > 0 [deg/px] or unset, got "
-                f"{self.gamma_deg_per_px}"
+                f"head_motion.gamma_deg_per_px must be > 0 [deg/px] or unset, got {self.gamma_deg_per_px}"
             )
         if not 0.0 <= self.pullback < 1.0:
             raise ConfigError(
@@ -150,7 +148,7 @@ class HeadMotionEstimator:
         means = (*face_mean_previous_px, *face_mean_current_px)
         if step.tracked < self.config.min_features or not all(map(math.isfinite, means)):
             return self.hold()
-        med = np.median(np.hstack((step.previous_px, step.current_px)), axis=0)
+        med = column_median(np.hstack((step.previous_px, step.current_px)))
         du = float(med[2] - med[0]) - (face_mean_current_px[0] - face_mean_previous_px[0])
         dv = float(med[3] - med[1]) - (face_mean_current_px[1] - face_mean_previous_px[1])
         gamma = self.gamma(face_width_px)

@@ -112,11 +112,7 @@ def is_hand_candidate(blob: Blob, head_box: Box, head_area_px: float, config: In
         config: the thresholds.
     """
     width = max(head_box.width, 1)
-    if (
-        not config.hand_area_min * head_area_px
-        <= blob.area_px
-        <= config.hand_area_max * head_area_px
-    ):
+    if not config.hand_area_min * head_area_px <= blob.area_px <= config.hand_area_max * head_area_px:
         return False
     cx, cy = blob.centroid
     if cy < head_box.y0:
@@ -200,8 +196,7 @@ class FaceConfirmer:
         last = self._last
         if last is not None:
             shift = (
-                (face.centroid[0] - last.centroid[0]) ** 2
-                + (face.centroid[1] - last.centroid[1]) ** 2
+                (face.centroid[0] - last.centroid[0]) ** 2 + (face.centroid[1] - last.centroid[1]) ** 2
             ) ** 0.5
             steady = shift <= c.face_max_shift * max(last.box.width, 1)
             self._count = self._count + 1 if steady else 1

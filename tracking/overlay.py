@@ -77,12 +77,8 @@ def draw_overlay(
         f"#{observation.frame_index} {observation.status.value}  turn {observation.turn_deg:+.1f}"
         f"  nick {observation.nick_deg:+.1f} deg  features {observation.num_features}"
     )
-    cv2.putText(
-        out, text, (8, int(20 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (0, 0, 0), 3
-    )
-    cv2.putText(
-        out, text, (8, int(20 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), 1
-    )
+    cv2.putText(out, text, (8, int(20 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (0, 0, 0), 3)
+    cv2.putText(out, text, (8, int(20 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), 1)
     return out
 
 
@@ -98,9 +94,7 @@ def _tint_regions(out: npt.NDArray[np.uint8], debug: FrameDebug, tint: float) ->
         view[sel] = ((1.0 - tint) * view[sel] + tint * colour).astype(np.uint8)
 
 
-def _box(
-    out: npt.NDArray[np.uint8], box: Box, colour: tuple[int, int, int], thickness: int
-) -> None:
+def _box(out: npt.NDArray[np.uint8], box: Box, colour: tuple[int, int, int], thickness: int) -> None:
     cv2.rectangle(out, (box.x0, box.y0), (box.x1 - 1, box.y1 - 1), colour, thickness)
 
 

@@ -49,18 +49,20 @@ class HeadSpec:
 
 @dataclass(frozen=True)
 class LimbSpec:
-    """A hand, optionally at the end of a bare forearm.
+    """A hand, optionally at the end of a bare forearm and upper arm.
 
     Attributes:
         center: centre of the hand ellipse (x, y) [px] (the ground-truth hand point).
         axes: half-axes of the hand (a, b) [px].
         elbow: elbow point (x, y) [px] for a bare forearm, or None for a sleeve.
-        forearm_width: width of the forearm [px].
+        shoulder: shoulder point (x, y) [px] for a bare upper arm too, or None.
+        forearm_width: width of the forearm and upper arm [px].
     """
 
     center: tuple[float, float]
     axes: tuple[float, float] = (18.0, 22.0)
     elbow: tuple[float, float] | None = None
+    shoulder: tuple[float, float] | None = None
     forearm_width: float = 22.0
 
 
@@ -122,12 +124,14 @@ def render_scene(
             a = (int(round(limb.elbow[0])), int(round(limb.elbow[1])))
             b = (int(round(limb.center[0])), int(round(limb.center[1])))
             cv2.line(image, a, b, SKIN_BGR, thickness, cv2.LINE_AA)
+            if limb.shoulder is not None:
+                c = (int(round(limb.shoulder[0])), int(round(limb.shoulder[1])))
+                cv2.line(image, c, a, SKIN_BGR, thickness, cv2.LINE_AA)
         axes = (int(round(limb.axes[0] * scale)), int(round(limb.axes[1] * scale)))
         cv2.ellipse(image, fixed(limb.center), axes, 0, 0, 360, SKIN_BGR, -1, cv2.LINE_AA, shift)
     if head is not None:
         cx, cy = head.center
-        a, b = head.axes
-        axes = (int(round(a * scale)), int(round(b * scale)))
+        axes = (int(round(head.axes[0] * scale)), int(round(head.axes[1] * scale)))
         cv2.ellipse(image, fixed(head.center), axes, 0, 0, 360, SKIN_BGR, -1, cv2.LINE_AA, shift)
         outline = np.zeros((height, width), np.uint8)
         cv2.ellipse(outline, fixed(head.center), axes, 0, 0, 360, 255, -1, cv2.LINE_8, shift)

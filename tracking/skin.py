@@ -120,7 +120,7 @@ def skin_mask(image_bgr: npt.NDArray[np.uint8], config: SkinConfig) -> npt.NDArr
             (min(config.dark_y - 1, config.y_max), config.cr_max, config.cb_max),
         )
         cv2.bitwise_or(mask, dark, dst=mask)
-    return mask
+    return np.asarray(mask, np.uint8)
 
 
 def clean_mask(mask: npt.NDArray[np.uint8], config: SkinConfig) -> npt.NDArray[np.uint8]:
@@ -135,12 +135,19 @@ def clean_mask(mask: npt.NDArray[np.uint8], config: SkinConfig) -> npt.NDArray[n
     """
     out = mask
     if config.open_px > 1:
-        kernel = np.ones((config.open_px, config.open_px), np.uint8)
-        out = cv2.morphologyEx(out, cv2.MORPH_OPEN, kernel)
+        out = _morph(out, config.open_px, opening=True)
     if config.close_px > 1:
-        kernel = np.ones((config.close_px, config.close_px), np.uint8)
-        out = cv2.morphologyEx(out, cv2.MORPH_CLOSE, kernel)
+        out = _morph(out, config.close_px, opening=False)
     return out if out is not mask else mask.copy()
+
+
+def _morph(mask: npt.NDArray[np.uint8], size: int, *, opening: bool) -> npt.NDArray[np.uint8]:
+    """Opening or closing whose two steps use mirrored anchors, so even kernels do not shift."""
+    kernel = np.ones((size, size), np.uint8)
+    a = size // 2
+    first, second = (cv2.erode, cv2.dilate) if opening else (cv2.dilate, cv2.erode)
+    out = first(mask, kernel, anchor=(a, a))
+    return np.asarray(second(out, kernel, anchor=(size - 1 - a, size - 1 - a)), np.uint8)
 
 
 def adapt_to_samples(

@@ -133,7 +133,7 @@ class VideoFileSource(VideoSource):
             cap.release()
             raise VideoSourceError(self.path, "opened, but no frame could be decoded from it")
         self._cap = cap
-        self._pending: npt.NDArray[np.uint8] | None = first
+        self._pending: npt.NDArray[np.uint8] | None = np.asarray(first, np.uint8)
         fps = cap.get(cv2.CAP_PROP_FPS)
         if not (math.isfinite(fps) and fps > 0):
             logger.warning("%s gives no frame rate; assuming %s Hz", self.path, DEFAULT_FPS)
@@ -159,9 +159,10 @@ class VideoFileSource(VideoSource):
         if self._pending is not None:
             image, self._pending = self._pending, None
         else:
-            ok, image = self._cap.read()
-            if not ok or image is None:
+            ok, decoded = self._cap.read()
+            if not ok or decoded is None:
                 return None
+            image = np.asarray(decoded, np.uint8)
         frame = Frame(self._index, self._index / self._fps, image)
         self._index += 1
         return frame
@@ -219,7 +220,7 @@ class CameraSource(VideoSource):
             cap.release()
             raise VideoSourceError(self.index, "opened, but it delivers no frames")
         self._cap = cap
-        self._pending: npt.NDArray[np.uint8] | None = first
+        self._pending: npt.NDArray[np.uint8] | None = np.asarray(first, np.uint8)
         rate = cap.get(cv2.CAP_PROP_FPS)
         self._fps = float(rate) if math.isfinite(rate) and rate > 0 else 30.0
         self._size = (int(first.shape[1]), int(first.shape[0]))
@@ -243,9 +244,10 @@ class CameraSource(VideoSource):
         if self._pending is not None:
             image, self._pending = self._pending, None
         else:
-            ok, image = self._cap.read()
-            if not ok or image is None:
+            ok, decoded = self._cap.read()
+            if not ok or decoded is None:
                 return None
+            image = np.asarray(decoded, np.uint8)
         frame = Frame(self._index, time.monotonic() - self._t0, image)
         self._index += 1
         return frame
@@ -312,7 +314,7 @@ class ImageFolderSource(VideoSource):
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if image is None:
             raise VideoSourceError(path, "cannot be read as an image (damaged or not an image)")
-        return image
+        return np.asarray(image, np.uint8)
 
     def read(self) -> Frame | None:
         """The next image, or None after the last one."""

@@ -6,10 +6,11 @@ velocity decays by ``predicted_velocity_decay`` each frame, except while two han
 one blob, where it is held so that crossing hands keep their identity.
 
 Hand point of a bare arm: the blob of a bare forearm or arm is long; its hand is the end away from
-the body. The region's pixels are measured from an estimated shoulder (beside and below the face
-centre, on the hand's own side); the hand point is the centre of gravity of the pixels within one
-hand length of the farthest one. A compact hand blob (shorter than a hand length) gives its plain
-centre of gravity, so the rule needs no switch between hands and arms.
+the body. The region pixel farthest from an estimated shoulder (beside and below the face centre,
+on the hand's own side) is the tip; the hand point is the centre of gravity of the pixels within one
+hand length of the tip. A compact hand blob (smaller than a hand length) gives its plain centre of
+gravity, so the rule needs no switch between hands and arms. Limitation: the tip is the Euclidean
+far end, so a raised hand whose elbow is as far from the shoulder as the hand is ambiguous.
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ class MotionConfig:
     max_occluded_frames: int = 50
     head_max_predicted_frames: int = 10
     search_margin: float = 0.3
-    hand_length: float = 0.8
+    hand_length: float = 0.7
     shoulder_dx: float = 1.0
     shoulder_dy: float = 1.0
     head_max_aspect: float = 1.5
@@ -69,16 +70,13 @@ class MotionConfig:
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
             if not getattr(self, field.name) >= 0:
-                raise ConfigError(
-                    f"motion.{field.name} must be >= 0, got {getattr(self, field.name)}"
-                )
+                raise ConfigError(f"motion.{field.name} must be >= 0, got {getattr(self, field.name)}")
         for name in ("velocity_smoothing", "head_size_smoothing"):
             if not 0 < getattr(self, name) <= 1:
                 raise ConfigError(f"motion.{name} must be in (0, 1], got {getattr(self, name)}")
         if self.predicted_velocity_decay > 1:
             raise ConfigError(
-                f"motion.predicted_velocity_decay must be in [0, 1], got "
-                f"{self.predicted_velocity_decay}"
+                f"motion.predicted_velocity_decay must be in [0, 1], got {self.predicted_velocity_decay}"
             )
         if self.hand_length <= 0 or self.head_max_aspect <= 0:
             raise ConfigError(
@@ -194,16 +192,12 @@ def hand_point(
         The hand point (x, y) [px], the box of the hand part [px] and its area [px^2].
     """
     box = region.box
-    ax, ay = anchor
-    far = max(
-        ((x - ax) ** 2 + (y - ay) ** 2) ** 0.5 for x in (box.x0, box.x1) for y in (box.y0, box.y1)
-    )
-    if far - box.distance_to(ax, ay) <= hand_length_px:
+    if box.width**2 + box.height**2 <= hand_length_px**2:
         return region.centroid, region.box, region.area_px
     points = region.points(max_points=800)
-    d2 = (points[:, 0] - ax) ** 2 + (points[:, 1] - ay) ** 2
-    limit = max(np.sqrt(d2.max()) - hand_length_px, 0.0)
-    near_end = d2 >= limit * limit
+    ax, ay = anchor
+    tip = points[np.argmax((points[:, 0] - ax) ** 2 + (points[:, 1] - ay) ** 2)]
+    near_end = (points[:, 0] - tip[0]) ** 2 + (points[:, 1] - tip[1]) ** 2 <= hand_length_px**2
     part = points[near_end]
     if len(part) == len(points):
         return region.centroid, region.box, region.area_px

@@ -27,31 +27,23 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from tracking.association import HandMatch, HandPrediction, MatchKind, match_hands
+from tracking.association import MatchKind, match_hands
 from tracking.blobs import Blob, BlobMap, Region, grow_region, recognise_blobs, subsample_factor
 from tracking.box import Box
 from tracking.config import TrackerConfig
-from tracking.features import FaceFeatureTracker, FeatureStep
+from tracking.features import FaceFeatureTracker, FeatureStep, column_median
 from tracking.frames import check_frame, is_too_small
+from tracking.hands import SIDES, HandTracks
 from tracking.head_motion import HeadMotion, HeadMotionEstimator
-from tracking.initialisation import FaceConfirmer, find_person, is_hand_candidate
-from tracking.observation import (
-    LOST_HAND,
-    LOST_HEAD,
-    HandObservation,
-    HeadObservation,
-    Observation,
-    TargetState,
-    TrackerStatus,
-)
+from tracking.initialisation import FaceConfirmer, find_person
+from tracking.observation import HeadObservation, Observation, TargetState, TrackerStatus
 from tracking.skin import adapt_to_samples
-from tracking.targets import Track, hand_point, shoulder_point
+from tracking.targets import Track
 
 __all__ = ["FrameDebug", "Tracker"]
 
 logger = logging.getLogger(__name__)
 
-SIDES = ("right", "left")
 _REST = HeadMotion(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
 
 
@@ -89,6 +81,8 @@ class Tracker:
         self._features = FaceFeatureTracker(self.config.features)
         self._head_motion = HeadMotionEstimator(self.config.head_motion)
         self._confirmer = FaceConfirmer(self.config.init)
+        self._hands = HandTracks(self.config)
+        self._motion = _REST
         self.reset()
 
     def reset(self) -> None:
@@ -126,15 +120,11 @@ class Tracker:
         height, width = frame.shape[:2]
         if self._size != (width, height):
             if self._size is not None:
-                logger.info(
-                    "frame size changed from %s to %s: restarting", self._size, (width, height)
-                )
+                logger.info("frame size changed from %s to %s: restarting", self._size, (width, height))
             self._size = (width, height)
             self._restart()
         self._debug = FrameDebug((), np.zeros((0, 2)), (math.nan, math.nan), None)
-        self._motion = HeadMotion(
-            self._motion.turn_deg, self._motion.nick_deg, 0.0, 0.0, 0.0, 0.0, False
-        )
+        self._motion = HeadMotion(self._motion.turn_deg, self._motion.nick_deg, 0.0, 0.0, 0.0, 0.0, False)
         if is_too_small(frame):
             self._restart()
             return Observation(index, float(timestamp_s), frame_size=(width, height))
@@ -156,8 +146,7 @@ class Tracker:
     # ----------------------------------------------------------------------------- set-up
     def _restart(self) -> None:
         self._head = Track()
-        self._hands = {side: Track() for side in SIDES}
-        self._reported = {side: (math.nan, math.nan) for side in SIDES}
+        self._hands.reset()
         self._features.reset()
         self._head_motion.reset()
         self._confirmer.reset()
@@ -174,9 +163,11 @@ class Tracker:
         person = find_person(blob_map.blobs, area, self.config.init)
         if person is not None:
             if self._start_head(frame, blob_map, person.head, min_features=0):
-                for side, blob in (("right", person.right), ("left", person.left)):
+                for side, blob in zip(SIDES, (person.right, person.left), strict=True):
                     if blob is not None:
-                        self._start_hand(frame, blob_map, side, blob)
+                        region = self._hands.start(frame, blob_map, side, blob, self._head, self._skin)
+                        if region is not None:
+                            self._regions.append(region)
                 logger.debug("initialised on three blobs")
             return
         face = self._confirmer.update(blob_map.blobs, area)
@@ -190,9 +181,7 @@ class Tracker:
     def _start_head(
         self, frame: npt.NDArray[np.uint8], blob_map: BlobMap, blob: Blob, *, min_features: int
     ) -> bool:
-        region = grow_region(
-            frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), self._skin
-        )
+        region = grow_region(frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), self._skin)
         if region.is_empty:
             return False
         box = self._cut_head_box(region.box)
@@ -214,19 +203,6 @@ class Tracker:
             self._skin = adapt_to_samples(self._skin, ycrcb[region.mask > 0])
         return True
 
-    def _start_hand(
-        self, frame: npt.NDArray[np.uint8], blob_map: BlobMap, side: str, blob: Blob
-    ) -> None:
-        region = grow_region(
-            frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), self._skin
-        )
-        if region.is_empty:
-            return
-        point, box, area = hand_point(region, self._shoulder(side), self._hand_length())
-        self._hands[side].start(point, box, region.box, area)
-        self._reported[side] = point
-        self._regions.append(region)
-
     # ----------------------------------------------------------------------------- tracking
     def _track(self, frame: npt.NDArray[np.uint8], blob_map: BlobMap) -> None:
         cfg = self.config.motion
@@ -236,32 +212,18 @@ class Tracker:
         head_search = head.search_box(cfg.search_margin, 2 * blob_map.factor)
         counts = _label_counts(blob_map, predicted_head)
         head_label = int(np.argmax(counts[1:]) + 1) if counts[1:].any() else 0
-        predictions = {
-            side: HandPrediction(
-                track.predicted_point(),
-                track.box.shifted(*track.velocity),
-                track.search_box(cfg.search_margin, 2 * blob_map.factor),
-            )
-            for side, track in self._hands.items()
-            if track.active
-        }
+        predictions = self._hands.predictions(2 * blob_map.factor)
         matches = match_hands(blob_map, predictions, head_label, predicted_head, head.box.width)
         hand_labels = {m.blob.label for m in matches.values() if m.blob is not None}
         contact = any(
             m.kind is MatchKind.ON_FACE or predictions[s].box.overlaps(predicted_head)
             for s, m in matches.items()
         )
-        if not self._track_head(
-            frame, blob_map, counts, head_label, hand_labels, head_search, contact
-        ):
+        if not self._track_head(frame, blob_map, counts, head_label, hand_labels, head_search, contact):
             return
-        shared = [s for s, m in matches.items() if m.kind is MatchKind.SHARED]
-        if len(shared) == 2:
-            self._track_shared_hands(frame, blob_map, matches["right"].blob)  # type: ignore[arg-type]
-        for side, match in matches.items():
-            if side not in shared:
-                self._track_hand(frame, blob_map, side, match, head_label)
-        self._reacquire(frame, blob_map, hand_labels | {head_label})
+        hands, skin = self._hands, self._skin
+        self._regions += hands.update(frame, blob_map, matches, head_label, head, skin)
+        self._regions += hands.reacquire(frame, blob_map, hand_labels | {head_label}, head, skin)
 
     def _track_head(
         self,
@@ -276,7 +238,7 @@ class Tracker:
         cfg = self.config.motion
         head = self._head
         labels = [head_label] if head_label else []
-        areas = np.bincount(blob_map.labels.ravel(), minlength=len(counts))
+        areas = blob_map.label_cells
         for label in np.nonzero(counts)[0]:
             if label and label != head_label and label not in hand_labels:
                 if counts[label] >= 0.5 * areas[label]:
@@ -290,12 +252,9 @@ class Tracker:
                 return False
             head.coast(cfg.predicted_velocity_decay, state=TargetState.PREDICTED, confidence=0.3)
             self._motion = self._head_motion.hold()
+            self._face_mean = (math.nan, math.nan)  # no equation-1 step across a missed frame
             self._features.prepare(frame, head.box)
-            for track in self._hands.values():
-                if track.active:
-                    track.coast(
-                        cfg.predicted_velocity_decay, state=TargetState.PREDICTED, confidence=0.2
-                    )
+            self._hands.coast_all()
             return False
         head.missed = 0
         self._regions.append(region)
@@ -308,8 +267,7 @@ class Tracker:
             mean = (self._face_mean[0] + dx, self._face_mean[1] + dy)
             head.measure(mean, box, box, state=TargetState.OCCLUDED, confidence=0.7, alpha=alpha)
             self._motion = self._head_motion.hold()
-            hand_boxes = [t.box for t in self._hands.values() if t.active]
-            self._features.prepare(frame, box, region.within(box).without(hand_boxes))
+            self._features.prepare(frame, box, region.within(box).without(self._hands.boxes()))
         else:
             box = self._cut_head_box(region.box, smooth=True)
             face = region.within(box)
@@ -322,158 +280,7 @@ class Tracker:
         self._face_mean = (float(head.point[0]), float(head.point[1]))
         return True
 
-    def _track_hand(
-        self,
-        frame: npt.NDArray[np.uint8],
-        blob_map: BlobMap,
-        side: str,
-        match: HandMatch,
-        head_label: int,
-    ) -> None:
-        cfg = self.config.motion
-        track = self._hands[side]
-        decay = cfg.predicted_velocity_decay
-        if match.kind is MatchKind.OWN and match.blob is not None:
-            roi = match.blob.box.expanded(blob_map.factor)
-            region = grow_region(frame, blob_map, [match.blob.label], roi, self._skin)
-            if not region.is_empty:
-                point, box, area = hand_point(region, self._shoulder(side), self._hand_length())
-                track.measure(
-                    point,
-                    box,
-                    region.box,
-                    state=TargetState.TRACKED,
-                    confidence=min(1.0, area / max(track.ref_area_px, 1.0)),
-                    alpha=cfg.velocity_smoothing,
-                )
-                track.missed = 0
-                track.ref_area_px = 0.8 * track.ref_area_px + 0.2 * area
-                self._reported[side] = point
-                self._regions.append(region)
-                return
-        if match.kind is MatchKind.ON_FACE:
-            track.missed += 1
-            if track.missed > cfg.max_occluded_frames:
-                track.lose()
-                return
-            roi = track.box.shifted(*track.velocity).scaled(1.2)
-            region = grow_region(
-                frame, blob_map, [head_label], roi, self._skin, exclude=[self._head.box]
-            )
-            usual = max(track.ref_area_px, cfg.min_hand_area_fraction * self._head.ref_area_px)
-            visible = region.area_px / max(usual, 1.0)
-            if visible >= cfg.min_visible_fraction:
-                dx, dy = np.asarray(region.centroid) - track.point
-                track.velocity *= decay
-                track.measure(
-                    region.centroid,
-                    track.box.shifted(dx, dy),
-                    track.region_box.shifted(dx, dy),
-                    state=TargetState.OCCLUDED,
-                    confidence=0.3 + 0.4 * min(1.0, visible),
-                    alpha=None,
-                )
-                self._regions.append(region)
-            else:
-                track.coast(decay, state=TargetState.OCCLUDED, confidence=0.2)
-            self._reported[side] = (float(track.point[0]), float(track.point[1]))
-            return
-        track.missed += 1
-        if track.missed > cfg.max_predicted_frames:
-            track.lose()
-            self._reported[side] = (math.nan, math.nan)
-            return
-        track.coast(decay, state=TargetState.PREDICTED, confidence=0.5 * decay**track.missed)
-        self._reported[side] = (float(track.point[0]), float(track.point[1]))
-
-    def _track_shared_hands(
-        self, frame: npt.NDArray[np.uint8], blob_map: BlobMap, blob: Blob
-    ) -> None:
-        cfg = self.config.motion
-        roi = blob.box.expanded(blob_map.factor)
-        region = grow_region(frame, blob_map, [blob.label], roi, self._skin)
-        right, left = self._hands["right"], self._hands["left"]
-        for track in (right, left):
-            track.missed += 1
-            p = track.point + track.velocity
-            clamped = np.clip(p, [blob.box.x0, blob.box.y0], [blob.box.x1 - 1, blob.box.y1 - 1])
-            track.velocity[clamped != p] = 0.0
-            track.box = track.box.shifted(*(clamped - track.point))
-            track.region_box = track.region_box.shifted(*(clamped - track.point))
-            track.point = clamped
-            track.state, track.confidence = TargetState.OCCLUDED, 0.5
-        if region.is_empty:
-            for side in SIDES:
-                self._reported[side] = (
-                    float(self._hands[side].point[0]),
-                    float(self._hands[side].point[1]),
-                )
-            return
-        self._regions.append(region)
-        points = region.points()
-        normal = left.point - right.point
-        if not np.any(normal):
-            normal = np.array([1.0, 0.0])
-        on_left = (points - (right.point + left.point) / 2.0) @ normal > 0
-        for side, sel in (("right", ~on_left), ("left", on_left)):
-            track = self._hands[side]
-            if sel.any():
-                p = points[sel].mean(axis=0)
-                self._reported[side] = (float(p[0]), float(p[1]))
-            else:
-                self._reported[side] = (float(track.point[0]), float(track.point[1]))
-            if track.missed > cfg.max_occluded_frames:
-                track.lose()
-                self._reported[side] = (math.nan, math.nan)
-
-    def _reacquire(self, frame: npt.NDArray[np.uint8], blob_map: BlobMap, used: set[int]) -> None:
-        lost = [side for side in SIDES if not self._hands[side].active]
-        if not lost or not self._head.active:
-            return
-        head = self._head
-        searches = [
-            t.search_box(self.config.motion.search_margin, 2 * blob_map.factor)
-            for t in self._hands.values()
-            if t.active
-        ]
-        candidates = [
-            b
-            for b in blob_map.blobs
-            if b.label not in used
-            and is_hand_candidate(b, head.box, head.ref_area_px, self.config.init)
-            and not any(b.box.overlaps(s) for s in searches)
-        ]
-        if not candidates:
-            return
-        candidates = sorted(candidates, key=lambda b: -b.area_px)[: len(lost)]
-        if len(lost) == 2:
-            if len(candidates) == 2:
-                pair = sorted(candidates, key=lambda b: b.centroid[0])
-                assigned = {"right": pair[0], "left": pair[1]}
-            else:
-                blob = candidates[0]
-                assigned = {"right" if blob.centroid[0] < head.point[0] else "left": blob}
-        else:
-            side = lost[0]
-            other = self._hands["left" if side == "right" else "right"]
-            blob = candidates[0]
-            ok = (
-                blob.centroid[0] < other.point[0]
-                if side == "right"
-                else blob.centroid[0] > other.point[0]
-            )
-            assigned = {side: blob} if ok else {}
-        for side, blob in assigned.items():
-            self._start_hand(frame, blob_map, side, blob)
-
     # ----------------------------------------------------------------------------- helpers
-    def _hand_length(self) -> float:
-        return self.config.motion.hand_length * max(self._head.box.width, 1)
-
-    def _shoulder(self, side: str) -> tuple[float, float]:
-        center = (float(self._head.point[0]), float(self._head.point[1]))
-        return shoulder_point(center, self._head.box.width, side, self.config.motion)
-
     def _cut_head_box(self, box: Box, *, smooth: bool = False) -> Box:
         cfg = self.config.motion
         width, height = float(box.width), float(box.height)
@@ -489,33 +296,20 @@ class Tracker:
     def _observe(self, index: int, timestamp_s: float, blob_map: BlobMap) -> Observation:
         size = (blob_map.frame_width, blob_map.frame_height)
         features = self._step.current_px
-        median = tuple(np.median(features, axis=0)) if len(features) else (math.nan, math.nan)
-        self._debug = FrameDebug(tuple(self._regions), features, median, blob_map)  # type: ignore[arg-type]
-        if not self._head.active:
-            return Observation(index, timestamp_s, frame_size=size)
+        mx, my = column_median(features) if len(features) else (math.nan, math.nan)
+        self._debug = FrameDebug(tuple(self._regions), features, (float(mx), float(my)), blob_map)
         head = self._head
-        hands = {}
-        for side in SIDES:
-            track = self._hands[side]
-            if track.active:
-                hands[side] = HandObservation(
-                    self._reported[side], track.box, round(track.confidence, 3), track.state
-                )
-            else:
-                hands[side] = LOST_HAND
-        head_obs = (
-            HeadObservation(head.box, (float(head.point[0]), float(head.point[1])), head.state)
-            if head.active
-            else LOST_HEAD
-        )
+        if not head.active:
+            return Observation(index, timestamp_s, frame_size=size)
+        head_obs = HeadObservation(head.box, (float(head.point[0]), float(head.point[1])), head.state)
         m = self._motion
         return Observation(
             frame_index=index,
             timestamp_s=timestamp_s,
             status=TrackerStatus.TRACKING,
             head=head_obs,
-            right_hand=hands["right"],
-            left_hand=hands["left"],
+            right_hand=self._hands.observation("right"),
+            left_hand=self._hands.observation("left"),
             turn_deg=m.turn_deg,
             nick_deg=m.nick_deg,
             turn_rate_deg=m.turn_rate_deg,
@@ -531,4 +325,4 @@ def _label_counts(blob_map: BlobMap, box: Box) -> npt.NDArray[np.int64]:
     x0, y0 = min(max(box.x0 // f, 0), w), min(max(box.y0 // f, 0), h)
     x1, y1 = min(max(-(-box.x1 // f), 0), w), min(max(-(-box.y1 // f), 0), h)
     cells = blob_map.labels[y0:y1, x0:x1]
-    return np.bincount(cells.ravel(), minlength=int(blob_map.labels.max()) + 1)
+    return np.bincount(cells.ravel(), minlength=len(blob_map.label_cells))

@@ -161,9 +161,7 @@ def _parse_float(text: str, path: Path, line: int, column: str) -> float:
     try:
         return float(text)
     except ValueError:
-        raise TracksFormatError(
-            path, line, f"column {column!r}: expected a number, got {text!r}"
-        ) from None
+        raise TracksFormatError(path, line, f"column {column!r}: expected a number, got {text!r}") from None
 
 
 def read_tracks_csv(path: str | Path) -> list[TrackRow]:
@@ -183,15 +181,11 @@ def read_tracks_csv(path: str | Path) -> list[TrackRow]:
         reader = csv.reader(fh)
         header = next(reader, None)
         if header is None or tuple(header) != TRACKS_HEADER:
-            raise TracksFormatError(
-                path, 1, f"expected the header {','.join(TRACKS_HEADER)}, got {header}"
-            )
+            raise TracksFormatError(path, 1, f"expected the header {','.join(TRACKS_HEADER)}, got {header}")
         for line, cells in enumerate(reader, start=2):
             if len(cells) != len(TRACKS_HEADER):
-                raise TracksFormatError(
-                    path, line, f"expected {len(TRACKS_HEADER)} cells, got {len(cells)}"
-                )
-            record = dict(zip(TRACKS_HEADER, cells))
+                raise TracksFormatError(path, line, f"expected {len(TRACKS_HEADER)} cells, got {len(cells)}")
+            record = dict(zip(TRACKS_HEADER, cells, strict=True))
             try:
                 frame = int(record["frame"])
             except ValueError:
@@ -208,5 +202,11 @@ def read_tracks_csv(path: str | Path) -> list[TrackRow]:
                         f"column {name!r}: unknown state {record[name]!r}; valid: {sorted(states)}",
                     )
                 parsed[name] = states[record[name]]
-            rows.append(TrackRow(frame=frame, **values, **parsed))
+            rows.append(
+                TrackRow(
+                    frame,
+                    *(values[name] for name in _FLOATS),  # type: ignore[arg-type]
+                    *(parsed[name] for name in _STATES),
+                )
+            )
     return rows

@@ -1,0 +1,55 @@
+"""Tracker settings: frozen, validated on construction, loadable from TOML."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tracking import ConfigError, InitConfig, MotionConfig, TrackerConfig
+
+
+def test_defaults_are_the_paper_mode() -> None:
+    config = TrackerConfig()
+    assert not config.adaptive_skin
+    assert config.features.use_harris
+    assert 0 < config.head_motion.pullback < 1
+
+
+def test_from_toml(tmp_path: Path) -> None:
+    path = tmp_path / "tracker.toml"
+    path.write_text("adaptive_skin = true\n[skin]\ncr_min = 135\n[head_motion]\npullback = 0.9\n")
+    config = TrackerConfig.from_toml(path)
+    assert config.skin.cr_min == 135
+    assert config.skin.cr_max == 160  # untouched keys keep their defaults
+    assert config.head_motion.pullback == 0.9
+    assert config.adaptive_skin
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[skn]\ncr_min = 1\n", r"unknown tracker config sections \['skn'\]"),
+        ("[skin]\ncrmin = 1\n", r"unknown \[skin\] settings \['crmin'\]; valid keys: \["),
+        ("[skin]\ncr_min = 300\n", r"skin.cr_min must be in \[0, 255\]"),
+        ("skin = 3\n", r"\[skin\] must be a table"),
+        ("[skin\n", "not valid TOML"),
+    ],
+)
+def test_bad_toml_is_reported_with_the_file(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "tracker.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        TrackerConfig.from_toml(path)
+
+
+def test_missing_toml(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="cannot read tracker config"):
+        TrackerConfig.from_toml(tmp_path / "nope.toml")
+
+
+def test_section_validation() -> None:
+    with pytest.raises(ConfigError, match=r"init.head_aspect_min \(4.0\) must not exceed"):
+        InitConfig(head_aspect_min=4.0)
+    with pytest.raises(ConfigError, match=r"motion.velocity_smoothing must be in \(0, 1\]"):
+        MotionConfig(velocity_smoothing=0.0)

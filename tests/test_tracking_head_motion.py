@@ -1,0 +1,119 @@
+"""Head turn and nick (equations 1 and 2): rotation-like texture motion vs. translation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tracking import (
+    ConfigError,
+    FeatureStep,
+    HeadMotionConfig,
+    HeadMotionEstimator,
+    Tracker,
+    TrackerConfig,
+)
+from tracking.scene2d import HeadSpec, render_scene
+
+SIZE = (640, 480)
+AMPLITUDE_PX = 6.0
+PERIOD_FRAMES = 40
+MIN_RESPONSE_CORR = 0.9  # turn rate vs. rate of the texture shift
+MAX_TRANSLATION_TURN_STD_DEG = 0.5
+MIN_ROTATION_TURN_STD_DEG = 2.0
+MAX_CROSS_TALK_STD_DEG = 0.5
+
+
+def run(texture: tuple[float, float], translation: tuple[float, float], frames: int = 120):
+    tracker = Tracker()
+    shifts, rows = [], []
+    for t in range(frames):
+        s = math.sin(2 * math.pi * t / PERIOD_FRAMES)
+        centre = (320 + translation[0] * s, 200 + translation[1] * s)
+        shift = (texture[0] * s, texture[1] * s)
+        head = HeadSpec(centre, texture_shift=shift)
+        obs = tracker.process(render_scene(SIZE, head=head, seed=t), t / 30.0)
+        shifts.append(shift)
+        rows.append((obs.turn_deg, obs.nick_deg, obs.turn_rate_deg, obs.nick_rate_deg))
+    return np.diff(np.asarray(shifts), axis=0), np.asarray(rows)[1:]
+
+
+def test_turn_follows_texture_motion_not_translation() -> None:
+    dshift, rows = run((AMPLITUDE_PX, 0.0), (0.0, 0.0))
+    assert np.corrcoef(rows[10:, 2], dshift[10:, 0])[0, 1] >= MIN_RESPONSE_CORR  # sign: > 0
+    assert rows[10:, 0].std() >= MIN_ROTATION_TURN_STD_DEG
+    assert rows[10:, 1].std() <= MAX_CROSS_TALK_STD_DEG
+    _, rows = run((0.0, 0.0), (3 * AMPLITUDE_PX, 0.0))  # three times larger, but a translation
+    assert rows[10:, 0].std() <= MAX_TRANSLATION_TURN_STD_DEG
+
+
+def test_nick_follows_vertical_texture_motion() -> None:
+    dshift, rows = run((0.0, AMPLITUDE_PX), (0.0, 0.0))
+    assert np.corrcoef(rows[10:, 3], dshift[10:, 1])[0, 1] >= MIN_RESPONSE_CORR  # down: > 0
+    assert rows[10:, 0].std() <= MAX_CROSS_TALK_STD_DEG
+    _, rows = run((0.0, 0.0), (0.0, 3 * AMPLITUDE_PX))
+    assert rows[10:, 1].std() <= MAX_TRANSLATION_TURN_STD_DEG
+
+
+def step(dx: float, dy: float, n: int = 10) -> FeatureStep:
+    rng = np.random.default_rng(0)
+    before = rng.uniform(0, 100, (n, 2))
+    return FeatureStep(before, before + (dx, dy))
+
+
+def test_equations_1_and_2() -> None:
+    estimator = HeadMotionEstimator(HeadMotionConfig(gamma_deg_per_px=2.0, pullback=0.5))
+    m = estimator.update(step(3.0, -1.0), (50.0, 50.0), (51.0, 50.0), face_width_px=80)
+    assert m.du_px == pytest.approx(2.0)  # features moved 3, the face pixels 1
+    assert m.dv_px == pytest.approx(-1.0)
+    assert m.turn_rate_deg == pytest.approx(math.degrees(math.sin(math.radians(4.0))))
+    assert m.nick_rate_deg == pytest.approx(math.degrees(math.sin(math.radians(-2.0))))
+    assert m.turn_deg == pytest.approx(m.turn_rate_deg)
+    held = estimator.hold()  # no measurement: pulled back towards the centre
+    assert held.turn_deg == pytest.approx(0.5 * m.turn_deg)
+    assert not held.valid
+
+
+def test_gamma_scales_with_face_width_by_default() -> None:
+    estimator = HeadMotionEstimator()
+    assert estimator.gamma(100.0) == pytest.approx(1.0)
+    assert estimator.gamma(50.0) == pytest.approx(2.0)
+
+
+def test_pullback_returns_to_centre() -> None:
+    estimator = HeadMotionEstimator(HeadMotionConfig(gamma_deg_per_px=1.0, pullback=0.9))
+    estimator.update(step(5.0, 0.0), (0.0, 0.0), (0.0, 0.0), face_width_px=80)
+    for _ in range(60):
+        last = estimator.hold()
+    assert abs(last.turn_deg) < 0.01
+
+
+def test_too_few_features_or_outliers_give_no_change() -> None:
+    estimator = HeadMotionEstimator(HeadMotionConfig(gamma_deg_per_px=1.0))
+    assert not estimator.update(step(5.0, 0.0, n=2), (0, 0), (0, 0), 80).valid
+    big = estimator.update(step(40.0, 0.0), (0, 0), (0, 0), 80)
+    assert not big.valid and big.turn_rate_deg == 0.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"pullback": 1.0}, r"pullback must be in \[0, 1\)"),
+        ({"gamma_deg_per_px": 0.0}, "gamma_deg_per_px must be > 0"),
+        ({"gamma_deg_per_face_width": -1.0}, "gamma_deg_per_face_width must be > 0"),
+    ],
+)
+def test_invalid_config(kwargs: dict, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        HeadMotionConfig(**kwargs)
+
+
+def test_fixed_paper_gamma_in_the_tracker() -> None:
+    config = TrackerConfig(head_motion=HeadMotionConfig(gamma_deg_per_px=0.5))
+    tracker = Tracker(config)
+    for t in range(PERIOD_FRAMES // 4):  # the texture moves right: turn grows
+        shift = (AMPLITUDE_PX * math.sin(2 * math.pi * t / PERIOD_FRAMES), 0.0)
+        obs = tracker.process(render_scene(SIZE, head=HeadSpec((320, 200), texture_shift=shift)), 0)
+    assert obs.found and obs.turn_deg > 0
