@@ -11,8 +11,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from retarget.avatar import load_avatar
 from retarget.fba import write_bap, write_fap
 from retarget.fba.conversion import poses_to_animations

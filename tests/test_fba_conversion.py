@@ -36,9 +36,7 @@ def test_bap_round_trip_is_exact_to_the_unit(avatar):
 def test_fap_round_trip_is_exact_to_the_unit(avatar):
     fmap = fba_map(avatar)
     for q in _random_poses(avatar, 200, 2):
-        q[[j.qpos_index for j in avatar.joints if j.name.startswith("vc4_")]] = (
-            0.0  # head FAP = skullbase
-        )
+        q[[j.qpos_index for j in avatar.joints if j.name.startswith("vc4_")]] = 0.0  # head FAP = skullbase
         faps = fmap.pose_to_faps(q)
         back = avatar.rest_qpos
         fmap.apply_faps(faps, fmap.fap_mask, back)
@@ -144,9 +142,7 @@ def test_head_roll_tilts_the_top_of_the_head_to_the_right(avatar):
     skull = avatar.model.body("skull").id
     top = moved.xmat[skull].reshape(3, 3) @ [0, 0, 1]
     assert top[0] < -0.2  # the top of the head leans to the avatar's right (-x)
-    assert (_body(avatar, moved, "r_eyeball") - _body(avatar, rest, "r_eyeball"))[
-        2
-    ] < 0  # right eye drops
+    assert (_body(avatar, moved, "r_eyeball") - _body(avatar, rest, "r_eyeball"))[2] < 0  # right eye drops
 
 
 def test_face_faps_move_the_face_rig_as_the_standard_says(avatar):

@@ -64,9 +64,7 @@ def random_bap(rng, n_frames, n_ids):
     mask = rng.random((n_frames, NUM_BAPS)) < 0.3
     mask[:, n_ids:] = False
     values = rng.integers(-400_000, 400_000, (n_frames, NUM_BAPS)) * mask
-    return FbaAnimation(
-        kind="bap", version="3.2", name="random", fps=30.0, values=values, mask=mask
-    )
+    return FbaAnimation(kind="bap", version="3.2", name="random", fps=30.0, values=values, mask=mask)
 
 
 # --- every real file reads ------------------------------------------------------------------
@@ -138,9 +136,7 @@ def test_comprendpas_v2020_holds_the_same_degree_values(shared_data):
     v2020_default = read_bap(shared_data / "video/comprendpas.v2020.bap")
     assert v2020_default.source_unit == BAP_UNIT_STANDARD
     assert v2020_default.values[0, 31] == -6073
-    v2020 = read_bap(
-        shared_data / "video/comprendpas.v2020.bap", source_unit=BAP_UNIT_VRENG_DEGREES
-    )
+    v2020 = read_bap(shared_data / "video/comprendpas.v2020.bap", source_unit=BAP_UNIT_VRENG_DEGREES)
     np.testing.assert_array_equal(v2020.values, old.values)
     np.testing.assert_array_equal(v2020.mask, old.mask)
     assert "source_unit='deg*555.6'" in describe(shared_data / "video/comprendpas.v2020.bap")
@@ -228,9 +224,7 @@ def test_written_text_is_the_standard_format(tmp_path):
     mask = np.zeros((2, NUM_BAPS), bool)
     mask[:, [32, 38]] = True
     values[1, [32, 38]] = [17453, -500]
-    anim = FbaAnimation(
-        kind="bap", version="3.2", name="my clip", fps=12.5, values=values, mask=mask
-    )
+    anim = FbaAnimation(kind="bap", version="3.2", name="my clip", fps=12.5, values=values, mask=mask)
     text = write_bap(anim, tmp_path / "t.bap", version="3.1").read_text()
     lines = text.split("\n")
     assert lines[0] == "3.1 my_clip 12.5 2"

@@ -122,9 +122,7 @@ def test_lookup_by_name_and_id():
 
 
 def test_unknown_bap_name_suggests_close_matches():
-    with pytest.raises(
-        FbaError, match=r"unknown BAP name 'r_shoulder_flexon'.*'r_shoulder_flexion'"
-    ):
+    with pytest.raises(FbaError, match=r"unknown BAP name 'r_shoulder_flexon'.*'r_shoulder_flexion'"):
         bap_by_name("r_shoulder_flexon")
 
 

@@ -59,9 +59,9 @@ def test_forward_kinematics_and_hand_jacobians_agree(models):
             worst_pos = max(worst_pos, float(np.abs(p_pin - p_mj).max()))
             jac_mj = np.zeros((3, model.nv))
             mujoco.mj_jacSite(model, data, jac_mj, None, sid)
-            jac_pin = pin.getFrameJacobian(
-                pin_model, pin_data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-            )[:3]
+            jac_pin = pin.getFrameJacobian(pin_model, pin_data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[
+                :3
+            ]
             worst_jac = max(worst_jac, float(np.abs(jac_pin - jac_mj).max()))
         # Every body's orientation agrees too (not only the hands).
         for body in ("skull", "r_hand", "l_hand", "jaw"):

@@ -31,11 +31,7 @@ def _hand_gap(avatar, data) -> float:
     model = avatar.model
     fromto = np.zeros(6)
     geoms = {s: [model.geom(f"{s}_{g}").id for g in ("palm", "fingers", "thumb")] for s in "rl"}
-    return min(
-        mujoco.mj_geomDistance(model, data, i, j, 1.0, fromto)
-        for i in geoms["r"]
-        for j in geoms["l"]
-    )
+    return min(mujoco.mj_geomDistance(model, data, i, j, 1.0, fromto) for i in geoms["r"] for j in geoms["l"])
 
 
 def test_clap_brings_the_hands_together_in_front_of_the_chest(avatar, shared_data):

@@ -61,9 +61,7 @@ class Intrinsics:
         return np.array([[self.a_u, 0.0, self.u0], [0.0, self.a_v, self.v0], [0.0, 0.0, 1.0]])
 
 
-def projection_matrix(
-    intrinsics: Intrinsics, R: npt.ArrayLike, t: npt.ArrayLike
-) -> npt.NDArray[np.float64]:
+def projection_matrix(intrinsics: Intrinsics, R: npt.ArrayLike, t: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """The general projection matrix P = K [R | t] (equation 3).
 
     Args:
@@ -98,9 +96,7 @@ def project(P: npt.ArrayLike, points_w: npt.ArrayLike) -> npt.NDArray[np.float64
     return uv[0] if np.ndim(points_w) == 1 else uv
 
 
-def reproject_to_plane(
-    P: npt.ArrayLike, uv: npt.ArrayLike, *, plane_z_w: float
-) -> npt.NDArray[np.float64]:
+def reproject_to_plane(P: npt.ArrayLike, uv: npt.ArrayLike, *, plane_z_w: float) -> npt.NDArray[np.float64]:
     """World points on the plane Z_w = ``plane_z_w`` that project to ``uv`` (equation 4).
 
     Equation 4's two lines, (p1 - u p3)^T M + p14 - u p34 = 0 and the same with p2, v, are linear
@@ -161,9 +157,7 @@ class SimplifiedCamera:
     @property
     def P(self) -> npt.NDArray[np.float64]:
         """(3, 4) P' of equation 5."""
-        return projection_matrix(
-            Intrinsics(self.a_u, self.a_v, 0.0, 0.0), self.R, (0.0, self.t_y, self.t_z)
-        )
+        return projection_matrix(Intrinsics(self.a_u, self.a_v, 0.0, 0.0), self.R, (0.0, self.t_y, self.t_z))
 
     def reproject(self, uv: npt.ArrayLike, *, plane_z_w: float) -> npt.NDArray[np.float64]:
         """Equations 6 and 7 in closed form: (n, 2) centred pixels -> (n, 3) world points [m]."""
@@ -188,10 +182,14 @@ class SimplifiedCamera:
 def camera_from_pose(
     intrinsics: Intrinsics, position_w: npt.ArrayLike, axes_w: npt.ArrayLike
 ) -> npt.NDArray[np.float64]:
-    """P of a camera at ``position_w`` whose x (right), y (down), z (forward) axes are the columns
-    of ``axes_w`` in world coordinates."""
+    """The projection matrix of a camera placed in the world.
+
+    Args:
+        intrinsics: the camera's intrinsics.
+        position_w: (3,) camera centre, world [m].
+        axes_w: (3, 3) columns = the camera's x (right), y (down), z (forward) axes in world.
+    """
     axes = np.asarray(axes_w, dtype=np.float64)
     R = axes.T
     t = -R @ np.asarray(position_w, dtype=np.float64)
     return projection_matrix(intrinsics, R, t)
-

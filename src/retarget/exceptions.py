@@ -30,8 +30,8 @@ class FbaError(RetargetError):
     """An MPEG-4 FBA parameter, table or conversion problem."""
 
 
-class FbaFormatError(FbaError):
-    """A ``.bap`` or ``.fap`` file could not be parsed.
+class FileFormatError(RetargetError):
+    """A file another tool wrote (or a user edited) could not be parsed.
 
     Args:
         path: the file being read.
@@ -45,6 +45,18 @@ class FbaFormatError(FbaError):
         self.problem = problem
         where = f"{self.path}:{line}" if line is not None else f"{self.path}"
         super().__init__(f"{where}: {problem}")
+
+
+class FbaFormatError(FileFormatError, FbaError):
+    """A ``.bap`` or ``.fap`` file could not be parsed."""
+
+
+class BvhError(RetargetError):
+    """A BVH file cannot be written from the given poses or avatar."""
+
+
+class BvhFormatError(FileFormatError, BvhError):
+    """A ``.bvh`` file could not be parsed."""
 
 
 class ConfigError(RetargetError):

@@ -52,16 +52,16 @@ GROUND_TRUTH_HEADER = (
     "segment",
 )
 
-_WAVE = {"r_shoulder_flexion": 35, "r_shoulder_abduct": -70, "r_elbow_flexion": 110}
+_WAVE: dict[str, float] = {"r_shoulder_flexion": 35, "r_shoulder_abduct": -70, "r_elbow_flexion": 110}
 # A seated operator's rest: forearms forward over the desk, hands in front of the belly.
-_R_READY = {"r_shoulder_flexion": 15, "r_shoulder_abduct": -12, "r_elbow_flexion": 65}
-_L_READY = {"l_shoulder_flexion": 15, "l_shoulder_abduct": 12, "l_elbow_flexion": 65}
+_R_READY: dict[str, float] = {"r_shoulder_flexion": 15, "r_shoulder_abduct": -12, "r_elbow_flexion": 65}
+_L_READY: dict[str, float] = {"l_shoulder_flexion": 15, "l_shoulder_abduct": 12, "l_elbow_flexion": 65}
 _READY = {**_R_READY, **_L_READY}
 
 
 def _pose(*parts: dict[str, float], **values: float) -> dict[str, float]:
     """The ready pose overridden by ``parts`` then ``values`` (later wins)."""
-    out = dict(_READY)
+    out: dict[str, float] = dict(_READY)
     for part in parts:
         out.update(part)
     out.update(values)
