@@ -97,7 +97,7 @@ def test_general_and_simplified_differ_when_the_assumptions_break(paper_camera, 
 def test_intrinsics_from_field_of_view():
     K = Intrinsics.from_fovy(60.0, 640, 480)
     assert K.a_v == pytest.approx(240 / math.tan(math.radians(30)))
-    assert (K.u0, K.v0) == (320, 240)
+    assert (K.u0, K.v0) == (319.5, 239.5)  # OpenCV: pixel centres at integers
     with pytest.raises(RetargetError, match=r"field of view must be in \(0, 180\)"):
         Intrinsics.from_fovy(0.0, 640, 480)
 

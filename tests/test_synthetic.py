@@ -60,7 +60,7 @@ def test_projection_matches_the_rendered_silhouettes(avatar):
             ys, xs = np.nonzero(seg[..., 0] == gid)
             if len(xs) < 100 or xs.min() == 0 or xs.max() == WIDTH - 1 or ys.max() == HEIGHT - 1:
                 continue  # too small or cut by the border: the centroid is not the centre
-            centroid = np.array([xs.mean() + 0.5, ys.mean() + 0.5])
+            centroid = np.array([xs.mean(), ys.mean()])  # OpenCV pixel-centre convention
             worst = max(worst, float(np.linalg.norm(centroid - project(P, data.geom_xpos[gid]))))
             checked += 1
     renderer.close()

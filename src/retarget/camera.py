@@ -49,11 +49,15 @@ class Intrinsics:
 
     @classmethod
     def from_fovy(cls, fovy_deg: float, width: int, height: int) -> Intrinsics:
-        """Square pixels, principal point at the image centre, vertical field of view [deg]."""
+        """Square pixels, principal point at the image centre, vertical field of view [deg].
+
+        Pixel coordinates follow OpenCV: the centre of pixel (row i, column j) is at (u, v) = (j, i),
+        so the image centre is ((width - 1) / 2, (height - 1) / 2).
+        """
         if not 0 < fovy_deg < 180:
             raise RetargetError(f"vertical field of view must be in (0, 180) deg; got {fovy_deg}")
         f = 0.5 * height / math.tan(math.radians(fovy_deg) / 2)
-        return cls(a_u=f, a_v=f, u0=width / 2, v0=height / 2)
+        return cls(a_u=f, a_v=f, u0=(width - 1) / 2, v0=(height - 1) / 2)
 
     @property
     def K(self) -> npt.NDArray[np.float64]:

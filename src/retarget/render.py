@@ -82,6 +82,7 @@ class AvatarRenderer:
         scene_flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = s.reflections
         scene_flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = s.skybox
         self._pixels = np.empty((s.height, s.width, 3), dtype=np.uint8)
+        self._segmenter: mujoco.Renderer | None = None
         self._camera_names = [model.camera(i).name for i in range(model.ncam)]
 
     @property
@@ -112,12 +113,32 @@ class AvatarRenderer:
         self._renderer.render(out=self._pixels)
         return self._pixels
 
+    def render_geom_ids(
+        self, data: mujoco.MjData, camera: str = "front", *, option: mujoco.MjvOption | None = None
+    ) -> npt.NDArray[np.int32]:
+        """Which geom each pixel shows: (height, width) geom ids, -1 for background.
+
+        A segmentation render of the same view (used for ground truth, e.g. silhouettes).
+        """
+        if camera not in self._camera_names:
+            raise RenderError(f"unknown camera {camera!r}; cameras in the model: {self._camera_names}")
+        if self._segmenter is None:
+            s = self.settings
+            self._segmenter = mujoco.Renderer(self.model, height=s.height, width=s.width)
+            self._segmenter.enable_segmentation_rendering()
+        mujoco.mj_camlight(self.model, data)
+        self._segmenter.update_scene(data, camera=camera, scene_option=option)
+        seg = self._segmenter.render()
+        ids = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
+        return ids.astype(np.int32)
+
     def close(self) -> None:
-        """Free the GL context."""
-        renderer = getattr(self, "_renderer", None)
-        if renderer is not None:
-            renderer.close()
-            self._renderer = None
+        """Free the GL contexts."""
+        for name in ("_renderer", "_segmenter"):
+            renderer = getattr(self, name, None)
+            if renderer is not None:
+                renderer.close()
+                setattr(self, name, None)
 
     def __enter__(self) -> AvatarRenderer:
         return self

@@ -25,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from retarget.avatar import Avatar, load_avatar
-from retarget.camera import Intrinsics, camera_from_pose, project
+from retarget.camera import Intrinsics, camera_from_pose
 from retarget.keyframes import Keyframe, sample_keyframes
 from retarget.render import AvatarRenderer, Mp4Writer, RenderSettings
 
@@ -49,8 +49,19 @@ GROUND_TRUTH_HEADER = (
     "left_hand_wx",
     "left_hand_wy",
     "left_hand_wz",
+    "right_hand_area_px",
+    "left_hand_area_px",
     "segment",
 )
+"""Ground-truth columns. Image points [px] (x right, y down, pixel centres at integers as in
+OpenCV): ``head_*`` = centroid of the visible face skin (head, lower face, nose, chin);
+``*_hand_x/y`` = centroid of the visible hand (palm, fingers, thumb), what a skin tracker's hand
+centre of gravity measures; ``*_hand_w*`` = the palm-centre site in the MuJoCo world [m] (the IK
+target); ``*_area_px`` = visible hand pixels (0: hidden); ``turn_deg``/``nick_deg`` = the neck's
+torsion/tilt (vc4 + skullbase) [deg], turn > 0 to the person's left, nick > 0 down."""
+
+_HAND_GEOMS = ("palm", "fingers", "thumb")
+_FACE_GEOMS = ("head", "lower_face", "nose", "chin")
 
 _WAVE: dict[str, float] = {"r_shoulder_flexion": 35, "r_shoulder_abduct": -70, "r_elbow_flexion": 110}
 # A seated operator's rest: forearms forward over the desk, hands in front of the belly.
@@ -182,6 +193,25 @@ def operator_projection(
     return camera_from_pose(intrinsics, data.cam_xpos[cam], axes_cv)
 
 
+def _centroid(mask: npt.NDArray[np.bool_]) -> tuple[tuple[float, float], int]:
+    """Centroid (x, y) [px] of a mask's pixels (NaN when empty) and their count."""
+    ys, xs = np.nonzero(mask)
+    if len(xs) == 0:
+        return (float("nan"), float("nan")), 0
+    return (float(xs.mean()), float(ys.mean())), int(len(xs))
+
+
+def _fmt_px(value: float) -> str:
+    return "" if np.isnan(value) else f"{value:.3f}"
+
+
+def _neck_angles_deg(avatar: Avatar, qpos: npt.NDArray[np.float64]) -> tuple[float, float]:
+    """Head turn and nick relative to the torso [deg]: the neck's torsion and tilt summed."""
+    turn = sum(qpos[avatar.joint(f"{j}_torsion").qpos_index] for j in ("vc4", "skullbase"))
+    nick = sum(qpos[avatar.joint(f"{j}_tilt").qpos_index] for j in ("vc4", "skullbase"))
+    return float(np.degrees(turn)), float(np.degrees(nick))
+
+
 def _write_rows(path: Path, rows: list[list[object]]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
@@ -220,7 +250,9 @@ def render_synthetic_operator(
     hidden = mujoco.MjvOption()
     hidden.geomgroup[0] = 0  # the avatar's geoms; the backdrop is in group 1
     rows: list[list[object]] = []
-    head_body = avatar.model.body("skull").id
+    model = avatar.model
+    hand_ids = {side: np.array([model.geom(f"{side}_{g}").id for g in _HAND_GEOMS]) for side in ("r", "l")}
+    face_ids = np.array([model.geom(g).id for g in _FACE_GEOMS])
     with AvatarRenderer(avatar.model, RenderSettings(width=width, height=height)) as renderer:
         with Mp4Writer(out / "operator.mp4", fps=fps, size=size) as writer:
             for k, (qpos, segment) in enumerate(zip(poses, segments, strict=True)):
@@ -229,22 +261,17 @@ def render_synthetic_operator(
                 present = segment != "away"
                 frame = renderer.render(data, camera, option=None if present else hidden)
                 writer.write(frame)
-                P = operator_projection(avatar, data, camera=camera, width=width, height=height)
-                hands_w = [avatar.site_position(data, s) for s in ("r_hand", "l_hand")]
-                face_w = data.xpos[head_body] + data.xmat[head_body].reshape(3, 3) @ [0, -0.05, 0.04]
-                uv = project(P, np.array([face_w, *hands_w]))
-                turn = sum(
-                    np.degrees(qpos[avatar.joint(n).qpos_index]) for n in ("vc4_torsion", "skullbase_torsion")
-                )
-                nick = sum(
-                    np.degrees(qpos[avatar.joint(n).qpos_index]) for n in ("vc4_tilt", "skullbase_tilt")
-                )
                 cells: list[object] = [k, f"{k / fps:.6f}", int(present)]
                 if present:
-                    cells += [f"{v:.3f}" for v in uv.ravel()] + [f"{turn:.4f}", f"{nick:.4f}"]
-                    cells += [f"{v:.5f}" for v in np.concatenate(hands_w)]
+                    ids = renderer.render_geom_ids(data, camera)
+                    face = _centroid(np.isin(ids, face_ids))[0]
+                    (r_uv, r_area), (l_uv, l_area) = (_centroid(np.isin(ids, hand_ids[s])) for s in "rl")
+                    hands_w = [avatar.site_position(data, s) for s in ("r_hand", "l_hand")]
+                    turn, nick = _neck_angles_deg(avatar, qpos)
+                    cells += [_fmt_px(v) for v in (*face, *r_uv, *l_uv)] + [f"{turn:.4f}", f"{nick:.4f}"]
+                    cells += [f"{v:.5f}" for v in np.concatenate(hands_w)] + [r_area, l_area]
                 else:
-                    cells += [""] * 14
+                    cells += [""] * 14 + [0, 0]
                 rows.append([*cells, segment])
                 if progress is not None:
                     progress(k + 1, len(poses))
