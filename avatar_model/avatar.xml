@@ -59,8 +59,8 @@
               <geom name="head" type="ellipsoid" size="0.07 0.0945 0.112" pos="0 0 0.10125" material="skin" contype="1" conaffinity="2"/>
               <geom name="lower_face" type="ellipsoid" size="0.0602 0.078 0.062" pos="0 -0.018 0.03325" material="skin" contype="1" conaffinity="2"/>
               <geom name="hair" type="ellipsoid" size="0.0742 0.0945 0.09" pos="0 0.016 0.13725" material="hair"/>
-              <geom type="ellipsoid" size="0.008 0.016 0.026" pos="-0.0679 0.006 0.07125" material="skin"/>
-              <geom type="ellipsoid" size="0.008 0.016 0.026" pos="0.0679 0.006 0.07125" material="skin"/>
+              <geom name="r_ear" type="ellipsoid" size="0.008 0.016 0.026" pos="-0.0679 0.006 0.07125" material="skin"/>
+              <geom name="l_ear" type="ellipsoid" size="0.008 0.016 0.026" pos="0.0679 0.006 0.07125" material="skin"/>
               <geom name="nose" type="capsule" size="0.0065" fromto="0 -0.0863049 0.07925 0 -0.111763 0.05075" material="skin"/>
               <geom name="mouth_cavity" type="ellipsoid" size="0.02 0.004 0.0055" pos="0 -0.0920251 0.02125" material="mouth"/>
               <site name="r_pupil" pos="-0.0315 -0.0906566 0.08925" size="0.005" group="4"/>
@@ -156,6 +156,7 @@
                   <geom name="r_fingers" type="box" size="0.011375 0.0385 0.050085" pos="0 0.00175 -0.131915" euler="0 12 0" material="skin" contype="2" conaffinity="1"/>
                   <geom name="r_thumb" type="capsule" size="0.009625" fromto="0.007 -0.035 -0.017766 0.01925 -0.0525 -0.0755055" material="skin"/>
                   <site name="r_hand" pos="0 0 -0.044415" size="0.01" group="4"/>
+                  <site name="r_hand_centre" pos="0 0 -0.0888897" size="0.01" group="4"/>
                 </body>
               </body>
             </body>
@@ -180,6 +181,7 @@
                   <geom name="l_fingers" type="box" size="0.011375 0.0385 0.050085" pos="0 0.00175 -0.131915" euler="0 -12 0" material="skin" contype="2" conaffinity="1"/>
                   <geom name="l_thumb" type="capsule" size="0.009625" fromto="-0.007 -0.035 -0.017766 -0.01925 -0.0525 -0.0755055" material="skin"/>
                   <site name="l_hand" pos="0 0 -0.044415" size="0.01" group="4"/>
+                  <site name="l_hand_centre" pos="0 0 -0.0888897" size="0.01" group="4"/>
                 </body>
               </body>
             </body>

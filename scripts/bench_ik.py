@@ -24,7 +24,7 @@ import mink  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from retarget.avatar import load_avatar  # noqa: E402
+from retarget.avatar import HAND_POINT_SITES, load_avatar  # noqa: E402
 from retarget.ik import HandIK  # noqa: E402
 from retarget.render import AvatarRenderer, RenderSettings  # noqa: E402
 
@@ -73,7 +73,7 @@ class FullModelIK:
         self.configuration = mink.Configuration(model, avatar.keyframe("ready"))
         self.tasks = [
             mink.FrameTask(
-                frame_name=f"{s[0]}_hand",
+                frame_name=HAND_POINT_SITES[s],
                 frame_type="site",
                 position_cost=1.0,
                 orientation_cost=0.0,
@@ -117,7 +117,7 @@ class FullModelIK:
         data = self.configuration.data
         model = self.configuration.model
         return max(
-            float(np.linalg.norm(data.site_xpos[model.site(f"{s[0]}_hand").id] - targets[s]))
+            float(np.linalg.norm(data.site_xpos[model.site(HAND_POINT_SITES[s]).id] - targets[s]))
             for s in ("right", "left")
         )
 

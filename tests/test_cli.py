@@ -119,11 +119,22 @@ def test_ambiguous_vreng_file_gets_a_hint(tmp_path, shared_data):
     assert "--source-unit 'deg*555.6'" in result.stdout
 
 
-def test_demo_writes_its_videos(tmp_path):
+def test_demo_runs_the_pipeline_and_scores_it(tmp_path):
     result = run("demo", "--out", str(tmp_path / "demo"))
     assert result.returncode == 0, result.stderr
-    for camera in ("front", "operator"):
-        assert (tmp_path / "demo" / f"greeting_{camera}.mp4").stat().st_size > 1000
+    for name in (
+        "animation.bap",
+        "animation.fap",
+        "animation.bvh",
+        "tracks.csv",
+        "avatar.mp4",
+        "side_by_side.mp4",
+        "angles.png",
+        "summary.json",
+    ):
+        assert (tmp_path / "demo" / name).stat().st_size > 100, name
+    assert (tmp_path / "demo" / "input" / "ground_truth.csv").is_file()
+    assert "right hand position" in result.stdout and "head turn" in result.stdout
 
 
 @pytest.mark.parametrize("size", ["640", "axb"])

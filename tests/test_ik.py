@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from retarget.avatar import load_avatar
+from retarget.avatar import HAND_POINT_SITES, load_avatar
 from retarget.exceptions import IKError
 from retarget.ik import HandIK, HandStatus, IKSettings
 from retarget.ik.model import ARM_GEOMS, BODY_GEOMS
@@ -53,7 +53,7 @@ def _random_fk_targets(ik: HandIK, rng: np.random.Generator, n: int):
         mujoco.mj_kinematics(model, data)
         if _arm_body_distance(ik, data) < 0.02:
             continue
-        targets = {s: data.site_xpos[model.site(f"{s[0]}_hand").id].copy() for s in SIDES}
+        targets = {s: data.site_xpos[model.site(HAND_POINT_SITES[s]).id].copy() for s in SIDES}
         if all(
             np.linalg.norm(targets[s] - ik.shoulder_position(s)) < ik.settings.reach_margin * ik.reach_m[s]
             for s in SIDES

@@ -22,8 +22,11 @@ from retarget.resources import avatar_model_dir, load_toml
 
 logger = logging.getLogger(__name__)
 
-#: The hand sites (palm centres) IK drives, by the person's side.
+#: The palm-centre sites, by the person's side.
 HAND_SITES = {"right": "r_hand", "left": "l_hand"}
+#: The hands' centres of gravity as a camera sees them (palm and fingers): what IK drives, since
+#: it is what the tracker measures.
+HAND_POINT_SITES = {"right": "r_hand_centre", "left": "l_hand_centre"}
 
 
 @dataclass(frozen=True)

@@ -342,9 +342,9 @@ def _head(w: _BodyWriter, lm: _Landmarks, face: dict[str, float]) -> None:
         f'name="hair" type="ellipsoid" size="{_fmt(hx * 1.06, hy * 1.0, 0.09 * s)}" '
         f'pos="{_fmt(0, 0.016 * s, cranium.centre[2] + 0.036 * s - skull_z)}" material="hair"'
     )
-    for sign in (-1.0, 1.0):
+    for side, sign in (("r", -1.0), ("l", 1.0)):
         w.geom(
-            f'type="ellipsoid" size="{_fmt(0.008 * s, 0.016 * s, 0.026 * s)}" '
+            f'name="{side}_ear" type="ellipsoid" size="{_fmt(0.008 * s, 0.016 * s, 0.026 * s)}" '
             f'pos="{_fmt(sign * hx * 0.97, 0.006 * s, eye_z - 0.018 * s - skull_z)}" material="skin"'
         )
     nose_top_y = _face_front(shapes, 0.0, eye_z - 0.012 * s)
@@ -491,7 +491,14 @@ def _arm(w: _BodyWriter, lm: _Landmarks, side: str, sign: float) -> None:
         f'fromto="{_fmt(-sign * 0.004 * H, -0.02 * H, -0.2 * palm, -sign * 0.011 * H, -0.03 * H, -0.85 * palm)}" '  # noqa: E501
         'material="skin"'
     )
-    w.site(f"{side}_hand", (sh_x - sign * 0.0, 0.004 * H, wrist_z - palm / 2), size=0.01)
+    w.site(f"{side}_hand", (sh_x, 0.004 * H, wrist_z - palm / 2), size=0.01)
+    # The hand's centre of gravity as a camera sees it (palm and fingers by area): the point a
+    # skin tracker measures and IK therefore drives.
+    finger_len = hand - palm
+    finger_centre = palm + finger_len / 2 - 0.004 * H
+    area_palm, area_fingers = 0.048 * palm, 0.044 * finger_len
+    centre = (area_palm * palm / 2 + area_fingers * finger_centre) / (area_palm + area_fingers)
+    w.site(f"{side}_hand_centre", (sh_x, 0.004 * H, wrist_z - centre), size=0.01)
     w.close()  # hand
     w.close()  # forearm
     w.close()  # upperarm

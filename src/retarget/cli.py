@@ -9,15 +9,21 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Sequence
-from importlib import resources
-from pathlib import Path
 
-from retarget import __version__
-from retarget.exceptions import RetargetError
+# OpenCV and its FFmpeg print warnings of their own on a bad file or camera; the CLI reports the
+# problem itself, in one line. (-8 = AV_LOG_QUIET)
+os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
+from retarget import __version__  # noqa: E402
+from retarget.exceptions import RetargetError  # noqa: E402
+from tracking.exceptions import TrackingError  # noqa: E402
 
 logger = logging.getLogger("retarget")
+
 
 CAMERAS = ("front", "operator")
 
@@ -95,39 +101,52 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
-def _builtin_gesture(name: str) -> list[Path]:
-    folder = resources.files("retarget") / "gestures"
-    paths = [Path(str(folder / f"{name}.{ext}")) for ext in ("bap", "fap")]
-    existing = [p for p in paths if p.is_file()]
-    if not existing:
-        raise RetargetError(f"no built-in gesture {name!r} in {folder}")
-    return existing
+def _cmd_run(args: argparse.Namespace) -> int:
+    from retarget.config import RunConfig
+    from retarget.run import run, stderr_progress
+
+    config = RunConfig.from_toml(args.config) if args.config else RunConfig()
+    source: str | int = args.camera if args.camera is not None else args.video
+    if source is None:
+        raise RetargetError("give a VIDEO file or --camera N")
+    live = isinstance(source, int)
+    result = run(
+        source,
+        args.out,
+        config=config,
+        max_frames=args.max_frames,
+        render=not args.no_render,
+        progress=None if live else stderr_progress("retarget run"),
+        live_report=(lambda line: print(line, file=sys.stderr)) if live else None,
+    )
+    if sys.stderr.isatty() and not live:
+        sys.stderr.write("\n")
+    _report_run(result)
+    return 0
+
+
+def _report_run(result) -> None:  # noqa: ANN001 - a RunResult
+    s = result.summary
+    hands = s["hand_tracked_fraction"]
+    print(
+        f"{s['frames']} frames at {s['source_fps']:g} fps; hands tracked: right {hands['right']:.0%}, "
+        f"left {hands['left']:.0%}; head {s['head_tracked_fraction']:.0%}; "
+        f"latency {s['stages']['latency']['median_ms']:.1f} ms/frame (median)"
+    )
+    print(f"outputs in {result.out_dir.resolve()}: {', '.join(s['outputs'])}")
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from retarget.playback import play
-    from retarget.render import RenderSettings
+    from retarget.demo import run_demo
 
-    out_dir = Path(args.out)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise RetargetError(f"cannot create the output folder {out_dir}: {err.strerror}") from err
-    files = _builtin_gesture("greeting")
-    print(f"demo: playing the built-in greeting gesture ({', '.join(p.name for p in files)})")
-    results = []
-    for camera in CAMERAS:
-        results.append(
-            play(
-                files,
-                out=out_dir / f"greeting_{camera}.mp4",
-                camera=camera,
-                settings=RenderSettings(width=640, height=480),
-                progress=_Progress(f"rendering ({camera} camera)"),
-            )
-        )
-        _report_play(results[-1])
-    print(f"demo: outputs in {out_dir.resolve()}")
+    report = run_demo(args.out, progress=lambda line: print(f"demo: {line}"))
+    _report_run(report.result)
+    print("demo: error against the clip's ground truth (median / p90):")
+    for side, (median, p90) in report.hand_error_cm.items():
+        print(f"  {side} hand position   {median:5.1f} / {p90:5.1f} cm")
+    print(f"  head turn             {report.turn_error_deg[0]:5.1f} / {report.turn_error_deg[1]:5.1f} deg")
+    print(f"  head nick             {report.nick_error_deg[0]:5.1f} / {report.nick_error_deg[1]:5.1f} deg")
+    print(f"demo: input clip and ground truth in {report.clip.video.parent.resolve()}")
     return 0
 
 
@@ -170,7 +189,18 @@ def build_parser() -> argparse.ArgumentParser:
     _add_source_unit(inspect)
     inspect.set_defaults(func=_cmd_inspect)
 
-    demo = sub.add_parser("demo", help="run the built-in demo and write its outputs")
+    run = sub.add_parser("run", help="video or camera in: BAP/FAP, BVH, tracks, videos out")
+    run.add_argument("video", nargs="?", metavar="VIDEO", help="a video file or a folder of images")
+    run.add_argument("--camera", type=int, default=None, metavar="N", help="a live camera index")
+    run.add_argument("--out", default="out/run", help="output folder [default: %(default)s]")
+    run.add_argument("--config", default=None, metavar="FILE", help="a TOML config (camera set-up, ...)")
+    run.add_argument("--max-frames", type=int, default=None, metavar="N", help="stop after N frames")
+    run.add_argument("--no-render", action="store_true", help="write no videos (animation files only)")
+    run.set_defaults(func=_cmd_run)
+
+    demo = sub.add_parser(
+        "demo", help="the whole pipeline on the built-in synthetic operator, scored against its truth"
+    )
     demo.add_argument("--out", default="out/demo", help="output folder [default: %(default)s]")
     demo.set_defaults(func=_cmd_demo)
     return parser
@@ -186,7 +216,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         return int(args.func(args))
-    except RetargetError as err:
+    except (RetargetError, TrackingError) as err:
         if args.verbose:
             logger.exception("failed")
         print(f"retarget: error: {err}", file=sys.stderr)

@@ -24,8 +24,9 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from retarget.avatar import Avatar, load_avatar
+from retarget.avatar import HAND_POINT_SITES, Avatar, load_avatar
 from retarget.camera import Intrinsics, camera_from_pose
+from retarget.config import CameraConfig
 from retarget.keyframes import Keyframe, sample_keyframes
 from retarget.render import AvatarRenderer, Mp4Writer, RenderSettings
 
@@ -56,12 +57,12 @@ GROUND_TRUTH_HEADER = (
 """Ground-truth columns. Image points [px] (x right, y down, pixel centres at integers as in
 OpenCV): ``head_*`` = centroid of the visible face skin (head, lower face, nose, chin);
 ``*_hand_x/y`` = centroid of the visible hand (palm, fingers, thumb), what a skin tracker's hand
-centre of gravity measures; ``*_hand_w*`` = the palm-centre site in the MuJoCo world [m] (the IK
+centre of gravity measures; ``*_hand_w*`` = the hand-centre site in the MuJoCo world [m] (the IK
 target); ``*_area_px`` = visible hand pixels (0: hidden); ``turn_deg``/``nick_deg`` = the neck's
 torsion/tilt (vc4 + skullbase) [deg], turn > 0 to the person's left, nick > 0 down."""
 
 _HAND_GEOMS = ("palm", "fingers", "thumb")
-_FACE_GEOMS = ("head", "lower_face", "nose", "chin")
+_FACE_GEOMS = ("head", "lower_face", "nose", "chin", "r_ear", "l_ear")
 
 _WAVE: dict[str, float] = {"r_shoulder_flexion": 35, "r_shoulder_abduct": -70, "r_elbow_flexion": 110}
 # A seated operator's rest: forearms forward over the desk, hands in front of the belly.
@@ -193,6 +194,34 @@ def operator_projection(
     return camera_from_pose(intrinsics, data.cam_xpos[cam], axes_cv)
 
 
+def synthetic_camera_config(avatar: Avatar | None = None, *, camera: str = "operator") -> CameraConfig:
+    """The camera set-up of the synthetic clip, as a user would measure it for ``retarget run``.
+
+    Camera height above the head, tilt and field of view come from the MJCF camera; the distances
+    from the camera to the face centre and to the hands at the script's rest pose.
+    """
+    from retarget.mapping import avatar_face_centre
+
+    avatar = avatar or load_avatar()
+    model = avatar.model
+    poses, _ = script_poses(avatar, fps=5.0, script=DEFAULT_SCRIPT[:1])
+    data = avatar.new_data(poses[0])
+    mujoco.mj_camlight(model, data)
+    cam = model.camera(camera).id
+    position = data.cam_xpos[cam]
+    view = -data.cam_xmat[cam].reshape(3, 3)[:, 2]
+    face = avatar_face_centre(avatar)
+    hands_y = np.mean([avatar.site_position(data, s)[1] for s in HAND_POINT_SITES.values()])
+    return CameraConfig(
+        above_head_m=float(position[2] - avatar.height_m),
+        tilt_down_deg=float(np.degrees(np.arcsin(-view[2]))),
+        fovy_deg=float(model.cam_fovy[cam]),
+        distance_m=float(face[1] - position[1]),
+        head_top_to_face_m=float(avatar.height_m - face[2]),
+        plane_depth_m=float(hands_y - position[1]),
+    )
+
+
 def _centroid(mask: npt.NDArray[np.bool_]) -> tuple[tuple[float, float], int]:
     """Centroid (x, y) [px] of a mask's pixels (NaN when empty) and their count."""
     ys, xs = np.nonzero(mask)
@@ -266,7 +295,7 @@ def render_synthetic_operator(
                     ids = renderer.render_geom_ids(data, camera)
                     face = _centroid(np.isin(ids, face_ids))[0]
                     (r_uv, r_area), (l_uv, l_area) = (_centroid(np.isin(ids, hand_ids[s])) for s in "rl")
-                    hands_w = [avatar.site_position(data, s) for s in ("r_hand", "l_hand")]
+                    hands_w = [avatar.site_position(data, HAND_POINT_SITES[s]) for s in ("right", "left")]
                     turn, nick = _neck_angles_deg(avatar, qpos)
                     cells += [_fmt_px(v) for v in (*face, *r_uv, *l_uv)] + [f"{turn:.4f}", f"{nick:.4f}"]
                     cells += [f"{v:.5f}" for v in np.concatenate(hands_w)] + [r_area, l_area]

@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from retarget.avatar import HAND_SITES, Avatar
+from retarget.avatar import HAND_POINT_SITES, Avatar
 from retarget.exceptions import IKError
 
 #: Joints IK moves, per side, in kinematic order (shoulder to wrist).
@@ -96,7 +96,7 @@ def build_arm_model(avatar: Avatar, xml_path: str | None = None) -> ArmModel:
         side: np.array([model.joint(f"{prefix}_{dof}").dofadr[0] for dof in ARM_DOFS], dtype=np.intp)
         for side, prefix in (("right", "r"), ("left", "l"))
     }
-    for site in HAND_SITES.values():
+    for site in HAND_POINT_SITES.values():
         if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site) < 0:
             raise IKError(f"the avatar has no hand site {site!r} (avatar.xml)")
     return ArmModel(

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from retarget.avatar import HAND_SITES, Avatar
+from retarget.avatar import HAND_POINT_SITES, Avatar
 from retarget.exceptions import IKError
 from retarget.ik.model import ARM_DOFS, ARM_GEOMS, BODY_GEOMS, ArmModel, build_arm_model
 from retarget.ik.seeds import arm_seeds
@@ -169,7 +169,7 @@ class HandIK:
         self._posture_q = self.arms.from_full(avatar.keyframe("ready"))
         self.hand_tasks = {
             side: mink.FrameTask(
-                frame_name=HAND_SITES[side],
+                frame_name=HAND_POINT_SITES[side],
                 frame_type="site",
                 position_cost=1.0,
                 orientation_cost=0.0,
@@ -189,7 +189,7 @@ class HandIK:
         self.relaxed_steps = 0  # QP steps that needed a limit dropped (infeasible otherwise)
         self.backtracked_steps = 0  # steps shortened so that no arm geom entered the body
         self._site_ids = {
-            side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, HAND_SITES[side]) for side in SIDES
+            side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, HAND_POINT_SITES[side]) for side in SIDES
         }
         self._shoulder_ids = {
             side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.arms.shoulder_body[side])

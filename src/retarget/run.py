@@ -1,0 +1,393 @@
+"""``retarget run``: video or camera in; BAP/FAP, BVH, tracks, videos and a summary out.
+
+Frames -> :class:`tracking.Tracker` -> :class:`retarget.pipeline.Pipeline` -> avatar poses, then
+the outputs of one run folder:
+
+- ``animation.bap`` / ``animation.fap``: the standard MPEG-4 text files,
+- ``animation.bvh``: the avatar's skeleton and motion,
+- ``tracks.csv``: the tracker's per-frame output,
+- ``avatar.mp4``: the avatar alone; ``side_by_side.mp4``: the input with the paper's overlays
+  (boxes, skin pixels, features) next to the avatar,
+- ``angles.png``: head turn and nick over time as FAP values (the paper's figure 6),
+- ``summary.json``: frames, source fps, per-stage milliseconds, fraction of frames with each hand
+  tracked, the calibration; written last.
+
+Every file is written under a temporary name and renamed when complete. This module is one of
+the edges allowed to use OpenCV (drawing the overlay and the plot).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from retarget.avatar import Avatar, load_avatar
+from retarget.config import RunConfig
+from retarget.exceptions import RetargetError
+from retarget.export import write_bvh
+from retarget.fba import write_bap, write_fap
+from retarget.fba.conversion import poses_to_animations
+from retarget.pipeline import PoseFrame, Pipeline
+from retarget.render import AvatarRenderer, Mp4Writer, RenderSettings, write_png
+
+logger = logging.getLogger(__name__)
+
+OUTPUTS = (
+    "animation.bap",
+    "animation.fap",
+    "animation.bvh",
+    "tracks.csv",
+    "avatar.mp4",
+    "side_by_side.mp4",
+    "angles.png",
+    "summary.json",
+)
+
+
+@dataclass
+class RunResult:
+    """What :func:`run` produced.
+
+    Attributes:
+        out_dir: the run folder.
+        frames: frames processed.
+        fps: the source's frame rate [Hz].
+        poses: (n, nq) avatar poses.
+        pose_frames: the pipeline's per-frame output.
+        summary: the content of ``summary.json``.
+    """
+
+    out_dir: Path
+    frames: int
+    fps: float
+    poses: npt.NDArray[np.float64]
+    pose_frames: list[PoseFrame]
+    summary: dict = field(default_factory=dict)
+
+
+def _check_writable(out_dir: Path) -> None:
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out_dir, prefix=".write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise RetargetError(f"cannot write to the output folder {out_dir}: {err.strerror or err}") from err
+
+
+def _avatar_size(height: int) -> tuple[int, int]:
+    """An even 4:3 render size for the avatar panel, within the 1280x720 offscreen buffer."""
+    h = min(720, max(120, height - height % 2))
+    w = min(1280, (h * 4 // 3) // 2 * 2)
+    return w, h
+
+
+def run(
+    source: str | Path | int,
+    out_dir: str | Path,
+    *,
+    config: RunConfig | None = None,
+    avatar: Avatar | None = None,
+    max_frames: int | None = None,
+    render: bool = True,
+    avatar_camera: str = "front",
+    progress: Callable[[int, int | None], None] | None = None,
+    live_report: Callable[[str], None] | None = None,
+) -> RunResult:
+    """Run the whole pipeline on a video file (or an image folder, or a camera index).
+
+    Args:
+        source: a video path, an image folder, or a camera index (live).
+        out_dir: the run folder (created).
+        config: run settings (camera set-up, mapping, smoothing).
+        avatar: the avatar (default: the shipped one).
+        max_frames: stop after this many frames.
+        render: write the two videos (off: animation files only, much faster).
+        avatar_camera: the avatar camera for the videos.
+        progress: called as ``progress(done, total_or_None)`` per frame.
+        live_report: for live sources, called about once a second with an fps/latency line.
+
+    Raises:
+        RetargetError: the source cannot be opened or has no frames, no person was found, or the
+            output folder cannot be written. Tracking errors are re-raised as RetargetError.
+    """
+    from tracking import Tracker, TrackingError, draw_overlay, open_source, write_tracks_csv
+
+    out = Path(out_dir)
+    _check_writable(out)
+    config = config or RunConfig()
+    avatar = avatar or load_avatar()
+    live = isinstance(source, int)
+    try:
+        src = open_source(source)
+    except TrackingError as err:
+        raise RetargetError(str(err)) from err
+    calibration = None if live else _calibrate(source, config, avatar, max_frames)
+    observations = []
+    pose_frames: list[PoseFrame] = []
+    stage_ms: dict[str, list[float]] = {"decode": [], "track": [], "render": [], "latency": []}
+    data = mujoco.MjData(avatar.model)
+    tracker = Tracker()
+    pipeline: Pipeline | None = None
+    renderer = avatar_writer = side_writer = None
+    last_report = time.perf_counter()
+    fps = 25.0
+    try:
+        with src:
+            fps = float(src.fps) if src.fps and src.fps > 0 else 25.0
+            total = None if live else getattr(src, "frame_count_hint", None)
+            frames_iter = iter(src)
+            while max_frames is None or len(observations) < max_frames:
+                t0 = time.perf_counter()
+                try:
+                    frame = next(frames_iter)
+                except StopIteration:
+                    break
+                except TrackingError as err:
+                    raise RetargetError(str(err)) from err
+                t1 = time.perf_counter()
+                image = frame.image
+                if pipeline is None:
+                    height, width = image.shape[:2]
+                    pipeline = Pipeline((width, height), config=config, avatar=avatar)
+                    if calibration is not None:
+                        pipeline.mapping.adopt_calibration(calibration)
+                    if render:
+                        size = _avatar_size(height)
+                        renderer = AvatarRenderer(avatar.model, RenderSettings(*size))
+                        avatar_writer = Mp4Writer(out / "avatar.mp4", fps=fps, size=size)
+                        side_w = (width * size[1] // height) // 2 * 2 + size[0]
+                        side_writer = Mp4Writer(out / "side_by_side.mp4", fps=fps, size=(side_w, size[1]))
+                try:
+                    obs = tracker.process(image, frame.timestamp_s)
+                except TrackingError as err:
+                    raise RetargetError(f"frame {frame.index}: {err}") from err
+                t2 = time.perf_counter()
+                pose = pipeline.process(obs)
+                observations.append(obs)
+                pose_frames.append(pose)
+                t3 = time.perf_counter()
+                if renderer is not None:
+                    data.qpos[:] = pose.qpos
+                    mujoco.mj_kinematics(avatar.model, data)
+                    panel = renderer.render(data, avatar_camera)
+                    avatar_writer.write(panel)  # type: ignore[union-attr]
+                    overlay = draw_overlay(image, obs, tracker.debug)
+                    side_writer.write(_side_by_side(overlay, panel))  # type: ignore[union-attr]
+                t4 = time.perf_counter()
+                stage_ms["decode"].append((t1 - t0) * 1e3)
+                stage_ms["track"].append((t2 - t1) * 1e3)
+                stage_ms["render"].append((t4 - t3) * 1e3)
+                stage_ms["latency"].append((t4 - t1) * 1e3)
+                if progress is not None:
+                    progress(len(observations), total)
+                if live and live_report is not None and t4 - last_report > 1.0:
+                    recent = stage_ms["latency"][-30:]
+                    live_report(
+                        f"{len(observations)} frames, {1e3 / max(np.mean(recent), 1e-3):.1f} fps capacity, "
+                        f"latency {np.median(recent):.1f} ms"
+                    )
+                    last_report = t4
+    except BaseException:
+        for writer in (avatar_writer, side_writer):
+            if writer is not None:
+                writer.close(keep=False)
+        if renderer is not None:
+            renderer.close()
+        raise
+    if pipeline is None or not observations:
+        raise RetargetError(f"{source}: no frames could be read (empty or not a video)")
+    if not any(o.head.state.value != "lost" for o in observations):
+        for writer in (avatar_writer, side_writer):
+            if writer is not None:
+                writer.close(keep=False)
+        raise RetargetError(
+            f"{source}: no person found in {len(observations)} frames (no head and hands in skin colour)"
+        )
+    for writer in (avatar_writer, side_writer):
+        if writer is not None:
+            writer.close()
+    if renderer is not None:
+        renderer.close()
+    poses = np.array([p.qpos for p in pose_frames])
+    bap, fap = poses_to_animations(avatar, poses, fps=fps, name="animation")
+    write_bap(bap, out / "animation.bap", version="3.2")
+    write_fap(fap, out / "animation.fap")
+    write_bvh(avatar, poses, out / "animation.bvh", fps=fps)
+    write_tracks_csv(out / "tracks.csv", observations)
+    write_png(out / "angles.png", plot_angles(fap.values[:, 47], fap.values[:, 48], fps=fps))
+    summary = _summary(source, observations, pose_frames, pipeline, stage_ms, fps, render)
+    _write_json(out / "summary.json", summary)
+    return RunResult(
+        out_dir=out, frames=len(observations), fps=fps, poses=poses, pose_frames=pose_frames, summary=summary
+    )
+
+
+def _calibrate(source: str | Path, config: RunConfig, avatar: Avatar, max_frames: int | None):  # noqa: ANN202
+    """A first pass over the first ``calibration_s`` of a file: the operator mapping's calibration.
+
+    With it, the main pass drives the avatar from the first frame instead of after calibrating.
+    Returns the calibrated :class:`retarget.mapping.OperatorMapping`, or ``None`` if no head was seen.
+    """
+    from tracking import Tracker, TrackingError, open_source
+
+    from retarget.mapping import OperatorMapping
+
+    mapping = None
+    try:
+        with open_source(source) as src:
+            fps = float(src.fps) if src.fps and src.fps > 0 else 25.0
+            limit = int(np.ceil(config.mapping.calibration_s * fps))
+            if max_frames is not None:
+                limit = min(limit, max_frames)
+            tracker = Tracker()
+            for frame in src:
+                if frame.index >= limit:
+                    break
+                if mapping is None:
+                    height, width = frame.image.shape[:2]
+                    mapping = OperatorMapping(avatar, config.camera, config.mapping, (width, height))
+                obs = tracker.process(frame.image, frame.timestamp_s)
+                head = obs.head
+                if head.state.value != "lost":
+                    mapping.observe_head(
+                        head.face_center_px, float(head.box.x1 - head.box.x0), frame.timestamp_s
+                    )
+    except TrackingError as err:
+        raise RetargetError(str(err)) from err
+    if mapping is None:
+        return None
+    mapping.force_calibration()
+    return mapping if mapping.calibrated else None
+
+
+def _side_by_side(
+    overlay_bgr: npt.NDArray[np.uint8], panel_rgb: npt.NDArray[np.uint8]
+) -> npt.NDArray[np.uint8]:
+    """The input with overlays (resized to the avatar panel's height) left, the avatar right [RGB]."""
+    h = panel_rgb.shape[0]
+    scale = h / overlay_bgr.shape[0]
+    w = (int(round(overlay_bgr.shape[1] * scale))) // 2 * 2
+    left = cv2.resize(overlay_bgr, (w, h), interpolation=cv2.INTER_AREA)[..., ::-1]
+    return np.ascontiguousarray(np.hstack([left, panel_rgb]))
+
+
+def plot_angles(
+    head_pitch: npt.ArrayLike, head_yaw: npt.ArrayLike, *, fps: float, size: tuple[int, int] = (900, 360)
+) -> npt.NDArray[np.uint8]:
+    """An RGB plot of head nick (FAP 48, head_pitch) and turn (FAP 49, head_yaw) over time [AU]."""
+    width, height = size
+    img = np.full((height, width, 3), 255, np.uint8)
+    pitch, yaw = np.asarray(head_pitch, float), np.asarray(head_yaw, float)
+    n = len(pitch)
+    left, right, top, bottom = 70, 20, 30, 40
+    vmax = max(1000.0, float(np.max(np.abs(np.concatenate([pitch, yaw])))) if n else 1000.0) * 1.1
+
+    def xy(k: float, v: float) -> tuple[int, int]:
+        x = left + (width - left - right) * (k / max(n - 1, 1))
+        y = top + (height - top - bottom) * (0.5 - 0.5 * v / vmax)
+        return int(round(x)), int(round(y))
+
+    grey, black = (200, 200, 200), (0, 0, 0)
+    cv2.line(img, xy(0, 0), xy(max(n - 1, 1), 0), grey, 1)
+    cv2.rectangle(img, (left, top), (width - right, height - bottom), black, 1)
+    for value in (-vmax / 1.1, vmax / 1.1):
+        cv2.putText(img, f"{value:+.0f}", (5, xy(0, value)[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, black, 1)
+    for seconds in range(0, int(n / fps) + 1, max(1, int(n / fps / 10) or 1)):
+        x = xy(seconds * fps, 0)[0]
+        cv2.putText(
+            img, f"{seconds}s", (x - 8, height - bottom + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, black, 1
+        )
+    for values, colour, label in (
+        (pitch, (200, 30, 30), "nick: FAP 48 head_pitch"),
+        (yaw, (30, 30, 200), "turn: FAP 49 head_yaw"),
+    ):
+        if n > 1:
+            pts = np.array([xy(k, v) for k, v in enumerate(values)], np.int32)
+            cv2.polylines(img, [pts], False, colour, 2, lineType=cv2.LINE_AA)
+    cv2.putText(
+        img,
+        "nick: FAP 48 head_pitch [1e-5 rad]",
+        (left + 5, 20),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.5,
+        (200, 30, 30),
+        1,
+    )
+    cv2.putText(
+        img,
+        "turn: FAP 49 head_yaw [1e-5 rad]",
+        (left + 330, 20),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.5,
+        (30, 30, 200),
+        1,
+    )
+    return img
+
+
+def _summary(source, observations, pose_frames, pipeline, stage_ms, fps, render) -> dict:  # noqa: ANN001
+    n = len(observations)
+    tracked = {
+        side: sum(getattr(o, f"{side}_hand").state.value == "tracked" for o in observations) / n
+        for side in ("right", "left")
+    }
+    stages = {
+        k: {"median_ms": float(np.median(v)), "p90_ms": float(np.percentile(v, 90))}
+        for k, v in stage_ms.items()
+        if v
+    }
+    stages.update(pipeline.timer.summary())
+    return {
+        "source": str(source),
+        "frames": n,
+        "source_fps": fps,
+        "duration_s": n / fps,
+        "rendered": bool(render),
+        "hand_tracked_fraction": tracked,
+        "head_tracked_fraction": sum(o.head.state.value != "lost" for o in observations) / n,
+        "calibration": {
+            "calibrated": pipeline.mapping.calibrated,
+            "scale": pipeline.mapping.scale,
+        },
+        "stages": stages,
+        "outputs": [name for name in OUTPUTS if render or not name.endswith(".mp4")],
+    }
+
+
+def _write_json(path: Path, payload: dict) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(payload, f, indent=2)
+            f.write("\n")
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def stderr_progress(label: str) -> Callable[[int, int | None], None]:
+    """A progress callback printing a one-line counter on a terminal's stderr."""
+    enabled = sys.stderr.isatty()
+
+    def report(done: int, total: int | None) -> None:
+        if enabled and (done % 10 == 0 or done == total):
+            suffix = f"/{total}" if total else ""
+            sys.stderr.write(f"\r{label}: {done}{suffix} frames")
+            sys.stderr.flush()
+
+    return report
