@@ -5,7 +5,7 @@
   <option gravity="0 0 0" integrator="implicitfast"/>
   <visual>
     <global offwidth="1280" offheight="720" fovy="45"/>
-    <quality shadowsize="0" offsamples="0"/>
+    <quality shadowsize="0" offsamples="0" numslices="16" numstacks="8"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.45 0.45 0.45" specular="0 0 0"/>
     <map znear="0.01" zfar="20"/>
   </visual>
@@ -29,7 +29,6 @@
   </default>
   <worldbody>
     <light name="key" pos="-1 -2.5 2.55" dir="0.35 0.85 -0.4" diffuse="0.6 0.6 0.6" castshadow="false"/>
-    <light name="fill" pos="1.5 -2 1.75" dir="-0.5 0.8 -0.2" diffuse="0.3 0.3 0.3" castshadow="false"/>
     <geom name="backdrop" type="plane" size="4 4 0.1" pos="0 1 1.5" euler="90 0 0" material="backdrop" group="1"/>
     <camera name="front" pos="0 -2.1 1.28" xyaxes="1 0 0 0 0 1" fovy="42"/>
     <!-- the paper's operator camera: 0.4 m above the head, looking down 30 deg -->

@@ -7,9 +7,9 @@ import pytest
 
 from tracking import Box, SkinConfig, grow_region, recognise_blobs, skin_mask
 from tracking.blobs import subsample_factor
+from tracking.hand_point import hand_point
 from tracking.initialisation import InitConfig, find_person
 from tracking.scene2d import HeadSpec, LimbSpec, render_scene
-from tracking.targets import hand_point
 
 CENTROID_TOL_PX = 0.5
 COARSE_TOL_PX = 3.0  # a sub-sampled centroid at factor 4

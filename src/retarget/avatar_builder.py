@@ -198,7 +198,11 @@ def _visual(xml: _Xml, design: dict[str, Any]) -> None:
         "global",
         f'offwidth="{render["offwidth"]}" offheight="{render["offheight"]}" fovy="45"',
     )
-    xml.leaf("quality", f'shadowsize="{render["shadowsize"]}" offsamples="{render["offsamples"]}"')
+    xml.leaf(
+        "quality",
+        f'shadowsize="{render["shadowsize"]}" offsamples="{render["offsamples"]}" '
+        f'numslices="{render["numslices"]}" numstacks="{render["numstacks"]}"',
+    )
     xml.leaf("headlight", 'ambient="0.35 0.35 0.35" diffuse="0.45 0.45 0.45" specular="0 0 0"')
     xml.leaf("map", 'znear="0.01" zfar="20"')
     xml.close("visual")
@@ -230,11 +234,6 @@ def _world(xml: _Xml, design: dict[str, Any], lm: _Landmarks) -> None:
         "light",
         f'name="key" pos="{_fmt(-1.0, -2.5, H + 0.8)}" dir="{_fmt(0.35, 0.85, -0.4)}" '
         'diffuse="0.6 0.6 0.6" castshadow="false"',
-    )
-    xml.leaf(
-        "light",
-        f'name="fill" pos="{_fmt(1.5, -2.0, H)}" dir="{_fmt(-0.5, 0.8, -0.2)}" '
-        'diffuse="0.3 0.3 0.3" castshadow="false"',
     )
     xml.leaf(
         "geom",

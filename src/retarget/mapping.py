@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from retarget.avatar import Avatar
-from retarget.camera import Intrinsics, SimplifiedCamera, reproject_to_plane
+from retarget.camera import SimplifiedCamera, reproject_to_plane
 from retarget.config import CameraConfig, MappingConfig
 from retarget.exceptions import AvatarError
 
@@ -125,7 +125,8 @@ def avatar_face_width(avatar: Avatar) -> float:
 
 def avatar_face_height(avatar: Avatar) -> float:
     """Apparent height of the avatar's face skin [m]: its extent in the operator camera's image
-    carried onto the vertical plane through the face centre, as the operator's head box is."""
+    carried onto the vertical plane through the face centre, as the operator's head box is.
+    """
     return _face_skin(avatar)[3]
 
 

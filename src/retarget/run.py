@@ -39,7 +39,7 @@ from retarget.exceptions import RetargetError
 from retarget.export import write_bvh
 from retarget.fba import write_bap, write_fap
 from retarget.fba.conversion import poses_to_animations
-from retarget.pipeline import PoseFrame, Pipeline
+from retarget.pipeline import Pipeline, PoseFrame
 from retarget.render import AvatarRenderer, Mp4Writer, RenderSettings, write_png
 
 logger = logging.getLogger(__name__)
@@ -103,6 +103,7 @@ def run(
     max_frames: int | None = None,
     render: bool = True,
     avatar_camera: str = "front",
+    avatar_size: tuple[int, int] | None = None,
     progress: Callable[[int, int | None], None] | None = None,
     live_report: Callable[[str], None] | None = None,
 ) -> RunResult:
@@ -116,6 +117,7 @@ def run(
         max_frames: stop after this many frames.
         render: write the two videos (off: animation files only, much faster).
         avatar_camera: the avatar camera for the videos.
+        avatar_size: (width, height) of the avatar render [px]; default 4:3 at the input's height.
         progress: called as ``progress(done, total_or_None)`` per frame.
         live_report: for live sources, called about once a second with an fps/latency line.
 
@@ -165,7 +167,7 @@ def run(
                     if calibration is not None:
                         pipeline.mapping.adopt_calibration(calibration)
                     if render:
-                        size = _avatar_size(height)
+                        size = avatar_size or _avatar_size(height)
                         renderer = AvatarRenderer(avatar.model, RenderSettings(*size))
                         avatar_writer = Mp4Writer(out / "avatar.mp4", fps=fps, size=size)
                         side_w = (width * size[1] // height) // 2 * 2 + size[0]
@@ -241,9 +243,8 @@ def _calibrate(source: str | Path, config: RunConfig, avatar: Avatar, max_frames
     With it, the main pass drives the avatar from the first frame instead of after calibrating.
     Returns the calibrated :class:`retarget.mapping.OperatorMapping`, or ``None`` if no head was seen.
     """
-    from tracking import Tracker, TrackingError, open_source
-
     from retarget.mapping import OperatorMapping
+    from tracking import Tracker, TrackingError, open_source
 
     mapping = None
     try:
@@ -280,7 +281,7 @@ def _side_by_side(
     h = panel_rgb.shape[0]
     scale = h / overlay_bgr.shape[0]
     w = (int(round(overlay_bgr.shape[1] * scale))) // 2 * 2
-    left = cv2.resize(overlay_bgr, (w, h), interpolation=cv2.INTER_AREA)[..., ::-1]
+    left = cv2.resize(overlay_bgr, (w, h), interpolation=cv2.INTER_LINEAR)[..., ::-1]
     return np.ascontiguousarray(np.hstack([left, panel_rgb]))
 
 

@@ -1,0 +1,229 @@
+"""``retarget run`` end to end: the synthetic operator against its truth, a real clip against its
+recorded BAP file, every output readable by other tools' standards, and every bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import cv2
+import imageio_ffmpeg
+import numpy as np
+import pytest
+
+from retarget.avatar import HAND_POINT_SITES, load_avatar
+from retarget.config import RunConfig
+from retarget.fba import read_bap, read_fap
+from retarget.fba.conversion import animation_to_poses
+from retarget.run import OUTPUTS, run
+from retarget.synthetic import render_synthetic_operator, synthetic_camera_config
+
+HAND_TOLERANCE_M = 0.03
+HEAD_TOLERANCE_DEG = 5.0
+BAP_CORRELATION = 0.8
+ENV = {"MUJOCO_GL": "egl", "PATH": "/usr/bin:/bin"}
+
+
+@pytest.fixture(scope="module")
+def avatar():
+    return load_avatar()
+
+
+@pytest.fixture(scope="module")
+def synthetic_run(tmp_path_factory, avatar):
+    folder = tmp_path_factory.mktemp("synthetic_run")
+    clip = render_synthetic_operator(folder / "input", avatar=avatar)
+    result = run(clip.video, folder / "out", config=RunConfig(camera=synthetic_camera_config(avatar)))
+    with open(clip.ground_truth, newline="") as f:
+        truth = list(csv.DictReader(f))
+    return clip, result, truth
+
+
+def _parse_bvh(path):
+    """A minimal BVH reader of this test's own: joint names, channel counts, frames."""
+    names, channels, frames, frame_time = [], [], [], None
+    lines = iter(path.read_text().splitlines())
+    for line in lines:
+        tokens = line.split()
+        if not tokens:
+            continue
+        if tokens[0] in ("ROOT", "JOINT"):
+            names.append(tokens[1])
+        elif tokens[0] == "CHANNELS":
+            channels.append(tokens[2:])
+        elif tokens[0] == "Frame" and tokens[1] == "Time:":
+            frame_time = float(tokens[2])
+            frames = [list(map(float, row.split())) for row in lines if row.strip()]
+    return names, channels, np.array(frames), frame_time
+
+
+def test_every_output_is_present_and_readable(synthetic_run):
+    clip, result, _ = synthetic_run
+    out = result.out_dir
+    for name in OUTPUTS:
+        assert (out / name).stat().st_size > 0, name
+    assert not list(out.glob(".*partial*"))
+    bap, fap = read_bap(out / "animation.bap"), read_fap(out / "animation.fap")
+    assert bap.n_frames == fap.n_frames == clip.frames
+    assert bap.fps == pytest.approx(25.0)
+    with open(out / "tracks.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == clip.frames and rows[0]["frame"] == "0"
+    for video in ("avatar.mp4", "side_by_side.mp4"):
+        probe = subprocess.run(
+            [imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(out / video)],
+            capture_output=True,
+            text=True,
+            check=False,
+        ).stderr
+        assert "Video: h264" in probe and "yuv420p" in probe, video
+    plot = cv2.imread(str(out / "angles.png"))
+    assert plot is not None and plot.shape[1] >= 600
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == clip.frames and summary["source_fps"] == pytest.approx(25.0)
+    assert {"decode", "track", "ik", "render"} <= set(summary["stages"])
+    assert 0.0 <= summary["hand_tracked_fraction"]["right"] <= 1.0
+
+
+def test_bvh_read_back_by_an_independent_parser_matches_the_baps(synthetic_run):
+    _, result, _ = synthetic_run
+    names, channels, frames, frame_time = _parse_bvh(result.out_dir / "animation.bvh")
+    assert len(names) == 13 and names[0] == "HumanoidRoot"
+    assert frames.shape == (result.frames, sum(len(c) for c in channels))
+    assert frame_time == pytest.approx(1 / 25)
+    bap = read_bap(result.out_dir / "animation.bap")
+    column = 0
+    offsets = {}
+    for name, chans in zip(names, channels, strict=True):
+        offsets[name] = {c: column + i for i, c in enumerate(chans)}
+        column += len(chans)
+    # The neck and head use the avatar's own rotation order (tilt X, torsion Y, roll Z): the BVH
+    # angles are the BAPs, in degrees.
+    for bap_id, channel in ((50, "Xrotation"), (49, "Yrotation"), (48, "Zrotation")):
+        bvh_deg = frames[:, offsets["skullbase"][channel]]
+        bap_deg = np.degrees(bap.values[:, bap_id - 1] * 1e-5)
+        np.testing.assert_allclose(bvh_deg, bap_deg, atol=1e-3)
+
+
+def test_synthetic_hands_and_head_follow_the_truth(synthetic_run, avatar):
+    _, result, truth = synthetic_run
+    hand_err, turn_err, nick_err = [], [], []
+    for pose, row in zip(result.pose_frames, truth, strict=True):
+        if row["present"] != "1":
+            continue
+        data = avatar.new_data(pose.qpos)
+        for side in ("right", "left"):
+            if pose.targets[side] is not None and int(row[f"{side}_hand_area_px"]) > 150:
+                true = np.array([float(row[f"{side}_hand_w{c}"]) for c in "xyz"])
+                hand_err.append(np.linalg.norm(avatar.site_position(data, HAND_POINT_SITES[side]) - true))
+        turn_err.append(abs(pose.turn_deg - float(row["turn_deg"])))
+        nick_err.append(abs(pose.nick_deg - float(row["nick_deg"])))
+    assert np.median(hand_err) < HAND_TOLERANCE_M, f"hand error median {np.median(hand_err) * 100:.1f} cm"
+    assert np.median(turn_err) < HEAD_TOLERANCE_DEG and np.median(nick_err) < HEAD_TOLERANCE_DEG
+
+
+def _frontal_config(tmp_path):
+    """comprendpas.mpg: a frontal camera at head height, about 3 m away."""
+    path = tmp_path / "frontal.toml"
+    path.write_text(
+        "[camera]\ntilt_down_deg = 0\nabove_head_m = 0.0\nfovy_deg = 40\n"
+        "distance_m = 3.0\nplane_depth_m = 2.7\n"
+    )
+    return RunConfig.from_toml(path)
+
+
+@pytest.fixture(scope="module")
+def comprendpas_run(tmp_path_factory, shared_data, avatar):
+    folder = tmp_path_factory.mktemp("comprendpas")
+    result = run(shared_data / "video/comprendpas.mpg", folder, config=_frontal_config(folder), render=False)
+    reference = read_bap(shared_data / "video/comprendpas.bap")
+    return result, reference
+
+
+def _correlation(ours, reference, bap_id):
+    n = min(ours.n_frames, reference.n_frames)
+    a = ours.values[:n, bap_id - 1].astype(float)
+    b = reference.held_values()[:n, bap_id - 1].astype(float)  # unsent values hold
+    return float(np.corrcoef(a, b)[0, 1])
+
+
+def test_real_clip_elbows_and_left_shoulder_follow_the_recorded_baps(comprendpas_run):
+    result, reference = comprendpas_run
+    ours = read_bap(result.out_dir / "animation.bap")
+    for bap_id in (32, 38, 39):  # l_shoulder_flexion, l/r_elbow_flexion
+        assert _correlation(ours, reference, bap_id) >= BAP_CORRELATION, bap_id
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the recorded right arm carries ~30 deg of forward flexion with "
+    "a -178 deg twist that a frontal 2D view cannot show (its hand sits behind the body "
+    "on our avatar); measured 0.56-0.66",
+)
+def test_real_clip_right_shoulder_flexion_follows_the_recorded_baps(comprendpas_run):
+    result, reference = comprendpas_run
+    assert _correlation(read_bap(result.out_dir / "animation.bap"), reference, 33) >= BAP_CORRELATION
+
+
+def test_real_clip_hands_move_in_the_image_plane_like_the_recording(comprendpas_run, avatar):
+    result, reference = comprendpas_run
+    ref_poses, _ = animation_to_poses(avatar, bap=reference)
+    n = min(len(ref_poses), result.frames)
+    for side in ("right", "left"):
+        site = HAND_POINT_SITES[side]
+        ref = np.array([avatar.site_position(avatar.new_data(q), site) for q in ref_poses[:n]])
+        ours = np.array([avatar.site_position(avatar.new_data(q), site) for q in result.poses[:n]])
+        for axis in (0, 2):  # lateral and vertical: what one camera sees
+            assert np.corrcoef(ref[:, axis], ours[:, axis])[0, 1] >= 0.85, (side, axis)
+
+
+def _cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "retarget", *args],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=300,
+        check=False,
+    )
+
+
+def _one_line_error(result, pattern):
+    import re
+
+    assert result.returncode != 0
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert re.search(pattern, lines[0]), lines[0]
+
+
+def test_bad_inputs_give_one_clear_line(tmp_path, shared_data):
+    out = str(tmp_path / "out")
+    _one_line_error(_cli("run", str(tmp_path / "missing.mp4"), "--out", out), r"no such file")
+    text = tmp_path / "notes.mp4"
+    text.write_text("not a video\n")
+    _one_line_error(_cli("run", str(text), "--out", out), r"not a video")
+    empty = tmp_path / "empty.mp4"
+    empty.write_bytes(b"")
+    _one_line_error(_cli("run", str(empty), "--out", out), r"empty\.mp4")
+    _one_line_error(_cli("run", "--camera", "57", "--out", out), r"camera 57")
+    _one_line_error(_cli("run", str(shared_data / "video/no_face.mp4"), "--out", out), r"no person found")
+    blocker = tmp_path / "blocker"
+    blocker.write_text("")
+    _one_line_error(
+        _cli("run", str(shared_data / "video/comprendpas.mpg"), "--out", str(blocker / "x")),
+        r"cannot write to the output folder",
+    )
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[camera]\ntilt_down_degrees = 30\n")
+    _one_line_error(
+        _cli("run", str(shared_data / "video/comprendpas.mpg"), "--config", str(bad)),
+        r"unknown key\(s\) \['tilt_down_degrees'\] in \[camera\]",
+    )
+    bad.write_text("[camera\n")
+    _one_line_error(
+        _cli("run", str(shared_data / "video/comprendpas.mpg"), "--config", str(bad)), r"malformed TOML"
+    )
+    assert not (tmp_path / "out" / "summary.json").exists()
