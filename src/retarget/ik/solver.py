@@ -144,6 +144,9 @@ _SEED_POSES_DEG = (
 )
 
 
+_RANDOM_SEEDS = 12
+
+
 @dataclass
 class _SideState:
     stuck_frames: int = 0
@@ -270,7 +273,12 @@ class HandIK:
             lo = self.arms.model.jnt_range[[self.arms.model.joint(f"{prefix}_{d}").id for d in ARM_DOFS], 0]
             hi = self.arms.model.jnt_range[[self.arms.model.joint(f"{prefix}_{d}").id for d in ARM_DOFS], 1]
             seeds.append(np.clip(seed, lo, hi))
-        assert len(dofs) == len(ARM_DOFS)
+        # A few fixed pseudo-random poses within the limits cover what the canonical ones miss
+        # (seeded: the solver stays deterministic).
+        rng = np.random.default_rng(1 if side == "right" else 2)
+        seeds += [rng.uniform(lo, hi) for _ in range(_RANDOM_SEEDS)]
+        if len(dofs) != len(ARM_DOFS):
+            raise IKError(f"the {side} arm has {len(dofs)} IK joints; expected {len(ARM_DOFS)}")
         return seeds
 
     def _segment_lengths(self) -> dict[str, tuple[float, float]]:
@@ -429,21 +437,30 @@ class HandIK:
         return float(np.linalg.norm(self.hand_position(side) - target))
 
     def _reseed(self, side: str, target: npt.NDArray[np.float64], tasks: list[mink.Task]) -> int:
-        """Try each seed for one arm; keep the configuration that ends closest to ``target``."""
+        """Try each seed for one arm; keep the configuration that ends closest to ``target``.
+
+        Ends that keep the collision margin win over ends closer to the target inside it: from
+        inside the margin the next frames' collision avoidance would push the arm off again.
+        """
         dofs = self.arms.side_dofs[side]
-        best_q = self.configuration.q.copy()
-        best_err = self._error(side, target)
+        margin = self.settings.collision_margin_m
+        start = self.configuration.q.copy()
+        best = (self.body_clearance() < margin, self._error(side, target))  # (inside margin, error)
+        best_q = start
         iterations = 0
         for seed in self._analytic_seeds(side, target) + self._sides[side].seeds:
-            q = best_q.copy()
+            q = start.copy()
             q[dofs] = seed
             self.configuration.update(q)
-            if self.body_clearance() < self.settings.collision_margin_m:
+            if self.body_clearance() < margin:
                 continue  # collision avoidance cannot pull an arm back out of the body
             iterations += self._iterate(tasks, self.settings.reseed_iterations)
-            err = self._error(side, target)
-            if err < best_err - 1e-6 and self.body_clearance() >= 0.0:
-                best_q, best_err = self.configuration.q.copy(), err
+            clearance = self.body_clearance()
+            if clearance < 0.0:
+                continue
+            candidate = (clearance < margin, self._error(side, target))
+            if candidate[0] < best[0] or (candidate[0] == best[0] and candidate[1] < best[1] - 1e-6):
+                best, best_q = candidate, self.configuration.q.copy()
         self.configuration.update(best_q)
         return iterations
 
