@@ -83,9 +83,7 @@ def main(argv: list[str] | None = None) -> int:
             fps = 1e3 / per_frame
             ratio = f"{fps / mp_fps:12.1f}x" if mp_fps else f"{'n/a':>13s}"
             print(f"{name:28s} {mode:10s} {result.frames:6d} {cells} {fps:7.1f} {ratio}")
-            print(
-                f"{'':28s} {'(wall)':10s} {'':6s} whole run incl. writing files: {result.frames / wall:.1f} fps"
-            )
+            print(f"{'':28s} {'(wall)':10s} {'':6s} whole run incl. files: {result.frames / wall:.1f} fps")
         if mp_fps:
             print(f"{'':28s} {'MediaPipe':10s} Holistic (model_complexity=1): {mp_fps:.1f} fps")
     print("targets: >= 200 fps without rendering, >= 30 fps with 640x480 rendering")

@@ -81,6 +81,15 @@ class BlobMap:
     blobs: tuple[Blob, ...]
     label_cells: npt.NDArray[np.int32]
 
+    def label_counts(self, box: Box) -> npt.NDArray[np.int64]:
+        """(n_labels,) number of small-image cells of each label that lie (partly) inside ``box``."""
+        f = self.factor
+        h, w = self.labels.shape
+        x0, y0 = min(max(box.x0 // f, 0), w), min(max(box.y0 // f, 0), h)
+        x1, y1 = min(max(-(-box.x1 // f), 0), w), min(max(-(-box.y1 // f), 0), h)
+        cells = self.labels[y0:y1, x0:x1]
+        return np.bincount(cells.ravel(), minlength=len(self.label_cells))
+
     def seed_mask(self, labels: Sequence[int], roi: Box, stride: int = 1) -> npt.NDArray[np.uint8]:
         """Mask over ``roi`` of the cells of the given blobs, dilated by one cell.
 
@@ -241,6 +250,26 @@ class Region:
             rows, cols = self._cells(box)
             mask[rows, cols] = 0
         return Region.from_mask(self.roi, mask, self.stride)
+
+    def split(self, origin: npt.ArrayLike, normal: npt.ArrayLike) -> tuple[Region, Region]:
+        """The region's pixels on either side of a line: ``(p - origin) . normal <= 0`` and ``> 0``.
+
+        Args:
+            origin: a point (x, y) on the line [px].
+            normal: the line's normal (x, y); its side is the second part.
+        """
+        ox, oy = (float(v) for v in np.asarray(origin, np.float64))
+        nx, ny = (float(v) for v in np.asarray(normal, np.float64))
+        rows, cols = self.mask.shape
+        xs = self.roi.x0 + np.arange(cols) * self.stride - ox
+        ys = self.roi.y0 + np.arange(rows) * self.stride - oy
+        beyond = (ys[:, None] * ny + xs[None, :] * nx) > 0
+        second = np.where(beyond, self.mask, 0).astype(np.uint8)
+        first = np.where(beyond, 0, self.mask).astype(np.uint8)
+        return (
+            Region.from_mask(self.roi, first, self.stride),
+            Region.from_mask(self.roi, second, self.stride),
+        )
 
     def full_mask(self) -> npt.NDArray[np.uint8]:
         """(roi.height, roi.width) uint8 mask at full resolution (nearest-neighbour upsampled)."""

@@ -1,14 +1,20 @@
 """The person's two hands between frames: start, update by association result, re-acquisition.
 
 Per frame, each active hand is updated by how it relates to this frame's blobs
-(:class:`tracking.association.MatchKind`):
+(:class:`tracking.association.MatchKind`); the hand point of a region is always its hand part
+(:func:`tracking.hand_point.hand_point`), so a bare forearm's blob gives the hand's own centre:
 
-- OWN: its skin region is grown at full resolution inside the blob's box; the hand point is the
-  region's far end seen from the shoulder (:func:`tracking.targets.hand_point`). TRACKED.
-- ON_FACE (paper, section 3): only the part of the predicted hand box outside the head box counts;
-  its centre of gravity is the hand point while it is large enough, else the hand is held. OCCLUDED.
-- SHARED (two hands in one blob): the predictions coast at constant velocity, clamped to the blob,
-  and the blob's pixels are split by the bisector of the two predicted points. OCCLUDED.
+- OWN: its skin region is grown at full resolution inside the blob's box. TRACKED; but when the hand
+  end touches the head's blob, the hand goes on over the face: OCCLUDED, as for ON_FACE.
+- ON_FACE (paper, section 3): the hand (or arm) is merged with the head's blob. Only the skin
+  outside the head box (and the neck below it) counts: the head-blob pixels in the hand's search
+  box outside that zone are the visible arm, and its hand part gives the point while it is large
+  enough; else the hand is held. OCCLUDED.
+- SHARED (two hands in one blob): when the blob has about the area of both hands' usual regions,
+  the hands touch side by side: its pixels are split by the bisector of the two predicted points and
+  each side gives its hand's point (TRACKED: measured from its own pixels). When it is clearly
+  smaller, they overlap (crossing hands): the predictions coast at constant velocity, clamped to the
+  blob, and the bisector split gives the reported points. OCCLUDED.
 - NONE: extrapolated with a decaying velocity for a few frames (PREDICTED), then LOST.
 
 A LOST hand is re-acquired from any unused blob that passes
@@ -28,21 +34,44 @@ from tracking.association import HandMatch, HandPrediction, MatchKind
 from tracking.blobs import Blob, BlobMap, Region, grow_region
 from tracking.box import Box
 from tracking.config import TrackerConfig
+from tracking.hand_point import HandPart, hand_point
 from tracking.initialisation import is_hand_candidate
 from tracking.observation import LOST_HAND, HandObservation, TargetState
 from tracking.skin import SkinConfig
-from tracking.targets import Track, hand_point, shoulder_point
+from tracking.targets import Track, shoulder_point
 
-__all__ = ["SIDES", "HandTracks"]
+__all__ = ["SIDES", "HandTracks", "face_zone"]
 
 SIDES = ("right", "left")
 """The person's sides, in the order hands are handled."""
+
+TOUCH_AREA_FRACTION = 0.85
+"""Two hands in one blob touch side by side (rather than overlap) when the blob has at least this
+fraction of the sum of their usual region areas [-]."""
+
+NECK_WIDTH = 0.6
+"""Width of the neck zone below the head box [head widths]."""
+
+NECK_HEIGHT = 0.4
+"""Height of the neck zone below the head box [head heights]."""
 
 _NAN2 = (math.nan, math.nan)
 
 
 def _xy(track: Track) -> tuple[float, float]:
     return (float(track.point[0]), float(track.point[1]))
+
+
+def face_zone(head_box: Box) -> list[Box]:
+    """The head box and the neck below it: skin there is the person's, never a hand's [px]."""
+    cx = head_box.center[0]
+    neck = Box.from_center(
+        cx,
+        head_box.y1 + NECK_HEIGHT * head_box.height / 2.0,
+        NECK_WIDTH * head_box.width,
+        NECK_HEIGHT * head_box.height,
+    )
+    return [head_box, neck]
 
 
 class HandTracks:
@@ -60,9 +89,11 @@ class HandTracks:
         """Both hands LOST."""
         self.tracks = {side: Track() for side in SIDES}
         self.reported: dict[str, tuple[float, float]] = {side: _NAN2 for side in SIDES}
+        self.roots: dict[str, tuple[float, float]] = {side: _NAN2 for side in SIDES}
+        self.region_areas: dict[str, float] = {side: 0.0 for side in SIDES}
 
     def boxes(self) -> list[Box]:
-        """Boxes of the active hands [px]."""
+        """Boxes of the active hands' hand parts [px]."""
         return [t.box for t in self.tracks.values() if t.active]
 
     def predictions(self, min_margin_px: float) -> dict[str, HandPrediction]:
@@ -98,17 +129,23 @@ class HandTracks:
         region = grow_region(frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), skin)
         if region.is_empty:
             return None
-        point, box, area = hand_point(region, self._shoulder(head, side), self._hand_length(head))
-        self.tracks[side].start(point, box, region.box, area)
-        self.reported[side] = point
+        part = self._hand_part(region, head, side, predicted=False)
+        self.tracks[side].start(part.point, part.box, region.box, part.area_px)
+        self.reported[side] = part.point
+        self.roots[side] = part.root
+        self.region_areas[side] = region.area_px
         return region
 
     def coast_all(self) -> None:
-        """The head was missed: every active hand is extrapolated."""
-        decay = self.config.motion.predicted_velocity_decay
+        """The head was missed: every active hand is extrapolated, and lost after a few frames."""
+        cfg = self.config.motion
         for side, track in self.tracks.items():
             if track.active:
-                track.coast(decay, state=TargetState.PREDICTED, confidence=0.2)
+                track.missed += 1
+                if track.missed > cfg.max_predicted_frames:
+                    self._lose(side)
+                    continue
+                track.coast(cfg.predicted_velocity_decay, state=TargetState.PREDICTED, confidence=0.2)
                 self.reported[side] = _xy(track)
 
     def update(
@@ -124,47 +161,40 @@ class HandTracks:
         regions: list[Region] = []
         shared = [s for s, m in matches.items() if m.kind is MatchKind.SHARED]
         if len(shared) == 2 and matches["right"].blob is not None:
-            regions += self._update_shared(frame, blob_map, matches["right"].blob, skin)
+            regions += self._update_shared(frame, blob_map, matches["right"].blob, head, skin)
         for side, match in matches.items():
             if side in shared:
                 continue
             if match.kind is MatchKind.OWN and match.blob is not None:
-                region = self._update_own(frame, blob_map, side, match.blob, head, skin)
+                region = self._update_own(frame, blob_map, side, match.blob, head_label, head, skin)
                 if region is not None:
                     regions.append(region)
                     continue
             if match.kind is MatchKind.ON_FACE:
-                regions += self._update_on_face(frame, blob_map, side, head_label, head, skin)
+                regions += self._update_on_face(frame, blob_map, side, [head_label], head, skin)
             else:
                 self._update_unseen(side)
         return regions
 
+    # ----------------------------------------------------------------------------- per case
     def _update_own(
         self,
         frame: npt.NDArray[np.uint8],
         blob_map: BlobMap,
         side: str,
         blob: Blob,
+        head_label: int,
         head: Track,
         skin: SkinConfig,
     ) -> Region | None:
-        cfg = self.config.motion
-        track = self.tracks[side]
         region = grow_region(frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), skin)
         if region.is_empty:
             return None
-        point, box, area = hand_point(region, self._shoulder(head, side), self._hand_length(head))
-        track.measure(
-            point,
-            box,
-            region.box,
-            state=TargetState.TRACKED,
-            confidence=min(1.0, area / max(track.ref_area_px, 1.0)),
-            alpha=cfg.velocity_smoothing,
-        )
-        track.missed = 0
-        track.ref_area_px = 0.8 * track.ref_area_px + 0.2 * area
-        self.reported[side] = point
+        part = self._hand_part(region, head, side)
+        if head_label and self._touches(blob_map, part.box, head_label):
+            regions = self._update_on_face(frame, blob_map, side, [blob.label, head_label], head, skin)
+            return regions[0] if regions else region
+        self._measure(side, part, region, TargetState.TRACKED)
         return region
 
     def _update_on_face(
@@ -172,39 +202,29 @@ class HandTracks:
         frame: npt.NDArray[np.uint8],
         blob_map: BlobMap,
         side: str,
-        head_label: int,
+        labels: list[int],
         head: Track,
         skin: SkinConfig,
     ) -> list[Region]:
         cfg = self.config.motion
         track = self.tracks[side]
-        decay = cfg.predicted_velocity_decay
         track.missed += 1
         if track.missed > cfg.max_occluded_frames:
-            track.lose()
-            self.reported[side] = _NAN2
+            self._lose(side)
             return []
-        roi = track.box.shifted(*track.velocity).scaled(1.2)
-        region = grow_region(frame, blob_map, [head_label], roi, skin, exclude=[head.box])
+        roi = track.search_box(cfg.search_margin, 2 * blob_map.factor)
+        region = grow_region(frame, blob_map, labels, roi, skin, exclude=face_zone(head.box))
         usual = max(track.ref_area_px, cfg.min_hand_area_fraction * head.ref_area_px)
-        visible = region.area_px / max(usual, 1.0)
-        regions = []
-        if visible >= cfg.min_visible_fraction:
-            dx, dy = np.asarray(region.centroid) - track.point
-            track.velocity *= decay
-            track.measure(
-                region.centroid,
-                track.box.shifted(dx, dy),
-                track.region_box.shifted(dx, dy),
-                state=TargetState.OCCLUDED,
-                confidence=0.3 + 0.4 * min(1.0, visible),
-                alpha=None,
-            )
-            regions.append(region)
-        else:
-            track.coast(decay, state=TargetState.OCCLUDED, confidence=0.2)
+        if not region.is_empty:
+            part = self._hand_part(region, head, side)
+            visible = part.area_px / max(usual, 1.0)
+            if visible >= cfg.min_visible_fraction:
+                confidence = 0.3 + 0.4 * min(1.0, visible)
+                self._measure(side, part, region, TargetState.OCCLUDED, confidence=confidence)
+                return [region]
+        track.coast(cfg.predicted_velocity_decay, state=TargetState.OCCLUDED, confidence=0.2)
         self.reported[side] = _xy(track)
-        return regions
+        return []
 
     def _update_unseen(self, side: str) -> None:
         cfg = self.config.motion
@@ -212,17 +232,42 @@ class HandTracks:
         decay = cfg.predicted_velocity_decay
         track.missed += 1
         if track.missed > cfg.max_predicted_frames:
-            track.lose()
-            self.reported[side] = _NAN2
+            self._lose(side)
             return
         track.coast(decay, state=TargetState.PREDICTED, confidence=0.5 * decay**track.missed)
         self.reported[side] = _xy(track)
 
     def _update_shared(
-        self, frame: npt.NDArray[np.uint8], blob_map: BlobMap, blob: Blob, skin: SkinConfig
+        self,
+        frame: npt.NDArray[np.uint8],
+        blob_map: BlobMap,
+        blob: Blob,
+        head: Track,
+        skin: SkinConfig,
     ) -> list[Region]:
-        cfg = self.config.motion
         region = grow_region(frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), skin)
+        if region.is_empty:
+            for side in SIDES:
+                self._update_unseen(side)
+            return []
+        right, left = self.tracks["right"], self.tracks["left"]
+        p_right = np.asarray(right.predicted_point())
+        p_left = np.asarray(left.predicted_point())
+        usual = self.region_areas["right"] + self.region_areas["left"]
+        normal = p_left - p_right
+        if region.area_px >= TOUCH_AREA_FRACTION * usual and np.hypot(*normal) > 1.0:
+            halves = dict(zip(SIDES, region.split((p_right + p_left) / 2.0, normal), strict=True))
+            parts = {s: self._hand_part(halves[s], head, s) for s in SIDES if not halves[s].is_empty}
+            if len(parts) == 2:
+                for side, part in parts.items():
+                    self._measure(side, part, halves[side], TargetState.TRACKED, confidence=0.8)
+                return [region]
+        self._coast_overlapping(blob, region)
+        return [region]
+
+    def _coast_overlapping(self, blob: Blob, region: Region) -> None:
+        """Crossing hands: constant-velocity predictions clamped to the blob, split by the bisector."""
+        cfg = self.config.motion
         right, left = self.tracks["right"], self.tracks["left"]
         for track in (right, left):
             track.missed += 1
@@ -235,21 +280,65 @@ class HandTracks:
             track.state, track.confidence = TargetState.OCCLUDED, 0.5
         for side in SIDES:
             self.reported[side] = _xy(self.tracks[side])
-        if not region.is_empty:
-            points = region.points()
-            normal = left.point - right.point
-            if not np.any(normal):
-                normal = np.array([1.0, 0.0])
-            on_left = (points - (right.point + left.point) / 2.0) @ normal > 0
-            for side, sel in (("right", ~on_left), ("left", on_left)):
-                if sel.any():
-                    p = points[sel].mean(axis=0)
-                    self.reported[side] = (float(p[0]), float(p[1]))
+        normal = left.point - right.point
+        if not np.any(normal):
+            normal = np.array([1.0, 0.0])
+        for side, half in zip(SIDES, region.split((right.point + left.point) / 2.0, normal), strict=True):
+            if not half.is_empty:
+                self.reported[side] = half.centroid
         for side in SIDES:
             if self.tracks[side].missed > cfg.max_occluded_frames:
-                self.tracks[side].lose()
-                self.reported[side] = _NAN2
-        return [] if region.is_empty else [region]
+                self._lose(side)
+
+    # ----------------------------------------------------------------------------- helpers
+    def _measure(
+        self,
+        side: str,
+        part: HandPart,
+        region: Region,
+        state: TargetState,
+        *,
+        confidence: float | None = None,
+    ) -> None:
+        cfg = self.config.motion
+        track = self.tracks[side]
+        if confidence is None:
+            confidence = min(1.0, part.area_px / max(track.ref_area_px, 1.0))
+        track.measure(
+            part.point,
+            part.box,
+            region.box,
+            state=state,
+            confidence=confidence,
+            alpha=cfg.velocity_smoothing,
+        )
+        self.reported[side] = part.point
+        if np.all(np.isfinite(part.root)):  # a compact (foreshortened) blob keeps the last body end
+            self.roots[side] = part.root
+        if state is TargetState.TRACKED:
+            track.missed = 0
+            track.ref_area_px = 0.8 * track.ref_area_px + 0.2 * part.area_px
+            self.region_areas[side] = 0.8 * self.region_areas[side] + 0.2 * region.area_px
+
+    def _lose(self, side: str) -> None:
+        self.tracks[side].lose()
+        self.reported[side] = _NAN2
+        self.roots[side] = _NAN2
+
+    def _hand_part(self, region: Region, head: Track, side: str, *, predicted: bool = True) -> HandPart:
+        track = self.tracks[side]
+        return hand_point(
+            region,
+            shoulder_point(_xy(head), head.box.width, side, self.config.motion),
+            self.config.motion.hand_length * max(head.box.width, 1),
+            predicted=track.predicted_point() if predicted and track.active else None,
+            root=self.roots[side] if predicted and track.active else None,
+        )
+
+    @staticmethod
+    def _touches(blob_map: BlobMap, box: Box, label: int) -> bool:
+        """True when cells of blob ``label`` lie within two cells of ``box``."""
+        return bool(blob_map.label_counts(box.expanded(2 * blob_map.factor))[label] > 0)
 
     def reacquire(
         self,
@@ -294,9 +383,3 @@ class HandTracks:
             if region is not None:
                 regions.append(region)
         return regions
-
-    def _hand_length(self, head: Track) -> float:
-        return self.config.motion.hand_length * max(head.box.width, 1)
-
-    def _shoulder(self, head: Track, side: str) -> tuple[float, float]:
-        return shoulder_point(_xy(head), head.box.width, side, self.config.motion)

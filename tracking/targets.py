@@ -1,16 +1,12 @@
-"""Per-target motion state (head, right hand, left hand) and the hand point of a skin region.
+"""Per-target motion state (head, right hand, left hand) and the estimated shoulders.
 
 Velocities are per frame [px/frame]: the paper's method is frame to frame, and a live camera's
 timestamps jitter. A box is predicted by moving it with the target's velocity; an unseen target's
 velocity decays by ``predicted_velocity_decay`` each frame, except while two hands are merged into
 one blob, where it is held so that crossing hands keep their identity.
 
-Hand point of a bare arm: the blob of a bare forearm or arm is long; its hand is the end away from
-the body. The region pixel farthest from an estimated shoulder (beside and below the face centre,
-on the hand's own side) is the tip; the hand point is the centre of gravity of the pixels within one
-hand length of the tip. A compact hand blob (smaller than a hand length) gives its plain centre of
-gravity, so the rule needs no switch between hands and arms. Limitation: the tip is the Euclidean
-far end, so a raised hand whose elbow is as far from the shoulder as the hand is ambiguous.
+The hand point of a skin region (also of a whole bare arm) is :func:`tracking.hand_point.hand_point`;
+its hand length and shoulder estimate are set here, in head widths.
 """
 
 from __future__ import annotations
@@ -20,12 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tracking.blobs import Region
 from tracking.box import EMPTY_BOX, Box
 from tracking.exceptions import ConfigError
 from tracking.observation import NAN_POINT, TargetState
 
-__all__ = ["MotionConfig", "Track", "hand_point", "shoulder_point"]
+__all__ = ["MotionConfig", "Track", "shoulder_point"]
 
 
 @dataclass(frozen=True)
@@ -39,11 +34,15 @@ class MotionConfig:
         max_occluded_frames: frames a hand may stay OCCLUDED on the face or the other hand [-].
         head_max_predicted_frames: frames the head is PREDICTED before tracking restarts [-].
         search_margin: the search box is the predicted box grown by this fraction of its size [-].
-        hand_length: length of a hand [head widths].
+        hand_length: length of a hand (wrist to fingertips) [head widths]: a hand is about as long
+            as the face is high, about 1.4 face widths.
         shoulder_dx: shoulder offset sideways from the face centre [head widths].
         shoulder_dy: shoulder offset down from the face centre [head widths].
         head_max_aspect: the head box is cut (from the top) to at most this height/width [-].
         head_size_smoothing: weight of the newest head box size, in (0, 1] [-].
+        head_size_jump: a head region whose width differs from the tracked head's by more than this
+            fraction has an arm or hand merged into it; the head box then keeps its size and moves
+            with the facial features [-].
         min_visible_fraction: a hand on the face is measured when at least this fraction of its
             usual area lies outside the head box [-].
         min_head_area_fraction: the head is missed when its region shrinks below this fraction of
@@ -58,11 +57,12 @@ class MotionConfig:
     max_occluded_frames: int = 50
     head_max_predicted_frames: int = 10
     search_margin: float = 0.3
-    hand_length: float = 0.7
+    hand_length: float = 1.45
     shoulder_dx: float = 1.0
     shoulder_dy: float = 1.0
     head_max_aspect: float = 1.5
     head_size_smoothing: float = 0.3
+    head_size_jump: float = 0.25
     min_visible_fraction: float = 0.15
     min_head_area_fraction: float = 0.2
     min_hand_area_fraction: float = 0.1
@@ -176,34 +176,3 @@ def shoulder_point(
         face_center[0] + sign * config.shoulder_dx * head_width,
         face_center[1] + config.shoulder_dy * head_width,
     )
-
-
-def hand_point(
-    region: Region, anchor: tuple[float, float], hand_length_px: float
-) -> tuple[tuple[float, float], Box, float]:
-    """The hand at the far end of a skin region, seen from ``anchor`` (the shoulder).
-
-    Args:
-        region: the hand's (or bare arm's) skin region, not empty.
-        anchor: the estimated shoulder (x, y) [px].
-        hand_length_px: length of a hand [px].
-
-    Returns:
-        The hand point (x, y) [px], the box of the hand part [px] and its area [px^2].
-    """
-    box = region.box
-    if box.width**2 + box.height**2 <= hand_length_px**2:
-        return region.centroid, region.box, region.area_px
-    points = region.points(max_points=800)
-    ax, ay = anchor
-    tip = points[np.argmax((points[:, 0] - ax) ** 2 + (points[:, 1] - ay) ** 2)]
-    near_end = (points[:, 0] - tip[0]) ** 2 + (points[:, 1] - tip[1]) ** 2 <= hand_length_px**2
-    part = points[near_end]
-    if len(part) == len(points):
-        return region.centroid, region.box, region.area_px
-    lo = np.floor(part.min(axis=0)).astype(int)
-    hi = np.ceil(part.max(axis=0)).astype(int) + 1
-    point = part.mean(axis=0)
-    hand_box = Box(int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1]))
-    area = float(region.area_px * len(part) / len(points))
-    return (float(point[0]), float(point[1])), hand_box, area

@@ -184,7 +184,7 @@ class Tracker:
         region = grow_region(frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), self._skin)
         if region.is_empty:
             return False
-        box = self._cut_head_box(region.box)
+        box = self._head_box_of(region.box)
         face = region.within(box)
         mean, area = face.centroid, face.area_px
         self._features.reset()
@@ -210,7 +210,7 @@ class Tracker:
         self._step = self._features.track(frame)
         predicted_head = head.box.shifted(*head.velocity)
         head_search = head.search_box(cfg.search_margin, 2 * blob_map.factor)
-        counts = _label_counts(blob_map, predicted_head)
+        counts = blob_map.label_counts(predicted_head)
         head_label = int(np.argmax(counts[1:]) + 1) if counts[1:].any() else 0
         predictions = self._hands.predictions(2 * blob_map.factor)
         matches = match_hands(blob_map, predictions, head_label, predicted_head, head.box.width)
@@ -259,6 +259,9 @@ class Tracker:
         head.missed = 0
         self._regions.append(region)
         alpha = cfg.velocity_smoothing
+        measured = self._head_box_of(region.box)
+        if not contact and not self._plausible_head_size(measured):
+            contact = True  # an arm or hand merged with the head's blob: keep the size
         if contact:
             dx, dy = self._step.median_displacement()
             if self._step.tracked < self.config.head_motion.min_features:
@@ -269,7 +272,7 @@ class Tracker:
             self._motion = self._head_motion.hold()
             self._features.prepare(frame, box, region.within(box).without(self._hands.boxes()))
         else:
-            box = self._cut_head_box(region.box, smooth=True)
+            box = self._smoothed_head_box(measured)
             face = region.within(box)
             mean, area = face.centroid, face.area_px
             previous_mean = self._face_mean
@@ -281,12 +284,24 @@ class Tracker:
         return True
 
     # ----------------------------------------------------------------------------- helpers
-    def _cut_head_box(self, box: Box, *, smooth: bool = False) -> Box:
-        cfg = self.config.motion
+    def _head_box_of(self, region_box: Box) -> Box:
+        """The head box of a head region's bounding box: cut from the top to the largest aspect."""
+        width, height = float(region_box.width), float(region_box.height)
+        height = min(height, self.config.motion.head_max_aspect * width)
+        cx = (region_box.x0 + region_box.x1) / 2.0
+        return Box.from_center(cx, region_box.y0 + height / 2.0, width, height)
+
+    def _plausible_head_size(self, box: Box) -> bool:
+        """False when the box is far wider or narrower than the tracked head (a merged arm)."""
+        width = self._head_size[0]
+        jump = self.config.motion.head_size_jump
+        return width <= 0 or (1.0 - jump) * width <= box.width <= (1.0 + jump) * width
+
+    def _smoothed_head_box(self, box: Box) -> Box:
+        """The measured head box with its size smoothed over frames (the size becomes the state)."""
         width, height = float(box.width), float(box.height)
-        height = min(height, cfg.head_max_aspect * width)
-        if smooth and self._head_size[0] > 0:
-            s = cfg.head_size_smoothing
+        if self._head_size[0] > 0:
+            s = self.config.motion.head_size_smoothing
             width = (1 - s) * self._head_size[0] + s * width
             height = (1 - s) * self._head_size[1] + s * height
         self._head_size = (width, height)
@@ -317,12 +332,3 @@ class Tracker:
             num_features=self._step.tracked,
             frame_size=size,
         )
-
-
-def _label_counts(blob_map: BlobMap, box: Box) -> npt.NDArray[np.int64]:
-    f = blob_map.factor
-    h, w = blob_map.labels.shape
-    x0, y0 = min(max(box.x0 // f, 0), w), min(max(box.y0 // f, 0), h)
-    x1, y1 = min(max(-(-box.x1 // f), 0), w), min(max(-(-box.y1 // f), 0), h)
-    cells = blob_map.labels[y0:y1, x0:x1]
-    return np.bincount(cells.ravel(), minlength=len(blob_map.label_cells))

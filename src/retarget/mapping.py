@@ -124,8 +124,10 @@ def avatar_face_width(avatar: Avatar) -> float:
 
 
 def avatar_face_height(avatar: Avatar) -> float:
-    """Apparent height of the avatar's face skin [m]: its extent in the operator camera's image
-    carried onto the vertical plane through the face centre, as the operator's head box is.
+    """Apparent height of the avatar's face skin [m].
+
+    Its extent in the operator camera's image carried onto the vertical plane through the face
+    centre, as the operator's head box is.
     """
     return _face_skin(avatar)[3]
 

@@ -181,7 +181,8 @@ class Mp4Writer:
             "-y", "-loglevel", "error",
             "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}", "-r", f"{fps:.6g}",
             "-i", "-",
-            "-c:v", "libx264", "-preset", "ultrafast", "-tune", "zerolatency", "-crf", "23", "-pix_fmt", "yuv420p",
+            "-c:v", "libx264", "-preset", "ultrafast", "-tune", "zerolatency", "-crf", "23",
+            "-pix_fmt", "yuv420p",
             "-movflags", "+faststart",
             str(self._tmp),
         ]  # fmt: skip

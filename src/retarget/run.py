@@ -136,8 +136,8 @@ def run(
         src = open_source(source)
     except TrackingError as err:
         raise RetargetError(str(err)) from err
-    calibration = None if live else _calibrate(source, config, avatar, max_frames)
-    observations = []
+    calibration = None if isinstance(source, int) else _calibrate(source, config, avatar, max_frames)
+    observations: list = []
     pose_frames: list[PoseFrame] = []
     stage_ms: dict[str, list[float]] = {"decode": [], "track": [], "render": [], "latency": []}
     data = mujoco.MjData(avatar.model)
@@ -198,7 +198,7 @@ def run(
                 if live and live_report is not None and t4 - last_report > 1.0:
                     recent = stage_ms["latency"][-30:]
                     live_report(
-                        f"{len(observations)} frames, {1e3 / max(np.mean(recent), 1e-3):.1f} fps capacity, "
+                        f"{len(observations)} frames, {1e3 / max(float(np.mean(recent)), 1e-3):.1f} fps capacity, "
                         f"latency {np.median(recent):.1f} ms"
                     )
                     last_report = t4
@@ -311,10 +311,7 @@ def plot_angles(
         cv2.putText(
             img, f"{seconds}s", (x - 8, height - bottom + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, black, 1
         )
-    for values, colour, label in (
-        (pitch, (200, 30, 30), "nick: FAP 48 head_pitch"),
-        (yaw, (30, 30, 200), "turn: FAP 49 head_yaw"),
-    ):
+    for values, colour in ((pitch, (200, 30, 30)), (yaw, (30, 30, 200))):
         if n > 1:
             pts = np.array([xy(k, v) for k, v in enumerate(values)], np.int32)
             cv2.polylines(img, [pts], False, colour, 2, lineType=cv2.LINE_AA)

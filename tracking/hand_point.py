@@ -1,0 +1,159 @@
+"""The hand point of a skin region: the hand's own centre, also when the blob is a whole bare arm.
+
+A bare forearm (or a whole bare arm) and its hand make one skin blob; the hand point must be the
+centre of gravity of the hand part, neither the blob's centroid (on the forearm) nor its tip (the
+fingertips). The rule:
+
+1. A region whose bounding box fits within one hand length is a hand alone: its centroid.
+2. Otherwise it is an arm. Its two ends are found along the arm: ``e1`` is the pixel farthest from
+   the centroid, ``e2`` the pixel farthest from ``e1`` (the two ends of the longest chord, which
+   follows a straight or moderately bent limb).
+3. The hand end. The arm's body end (the elbow where a sleeve starts, or the shoulder) moves much
+   less than the hand, so while an arm is tracked its body end is the end nearer the previous body
+   end; without one, the hand end is the end nearer the hand's predicted point; when neither choice
+   is clear (or at the start), it is the end farther from the estimated shoulder. So a forearm
+   raised to the face, whose hand is nearer the shoulder than its elbow, keeps its hand end.
+4. Near the hand end the arm's direction is the principal axis of the pixels within
+   ``AXIS_REACH`` hand lengths of it; the hand is the slice of pixels within one hand length of the
+   end along that axis (its far edge faded over ``SOFT_EDGE`` hand lengths), and the hand point is
+   the centroid of that slice.
+
+The hand length [px] is an anthropometric guess from the head (a hand is about as long as the face
+is high, about 1.4 face widths; :class:`tracking.targets.MotionConfig`). A hand seen end-on is
+foreshortened, so its slice then reaches into the wrist; the error is a fraction of the difference.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from tracking.blobs import Region
+from tracking.box import Box
+
+__all__ = ["HandPart", "hand_point"]
+
+AXIS_REACH = 1.5
+"""Pixels within this many hand lengths of the hand end give the arm's local direction [-]."""
+
+SOFT_EDGE = 0.2
+"""The hand slice fades out over this many hand lengths around its end, so that its centroid does
+not jump when the cut moves across a wide forearm [-]."""
+
+CLEAR_ROOT = 0.25
+"""The previous body end picks the body end when one end is nearer by this many hand lengths [-]."""
+
+CLEAR_PREDICTION = 0.5
+"""The predicted hand point picks the hand end when one end is nearer by this many hand lengths
+(more than for the body end: after a foreshortened, compact blob the prediction is its centroid)."""
+
+
+class HandPart(NamedTuple):
+    """The hand part of a skin region.
+
+    Attributes:
+        point: centre of gravity of the hand part (x, y) [px].
+        box: bounding box of the hand part [px].
+        area_px: area of the hand part [px^2].
+        root: the arm's body end (x, y) [px]; NaN for a hand alone.
+    """
+
+    point: tuple[float, float]
+    box: Box
+    area_px: float
+    root: tuple[float, float] = (float("nan"), float("nan"))
+
+
+def _sq_dist(points: npt.NDArray[np.float64], p: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    d = points - np.asarray(p, np.float64)
+    return np.einsum("ij,ij->i", d, d)
+
+
+def _known(p: tuple[float, float] | None) -> bool:
+    return p is not None and bool(np.all(np.isfinite(p)))
+
+
+def hand_end(
+    points: npt.NDArray[np.float64],
+    shoulder: tuple[float, float],
+    hand_length_px: float,
+    *,
+    predicted: tuple[float, float] | None = None,
+    root: tuple[float, float] | None = None,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """The hand end and the other (body) end of an elongated point set.
+
+    Args:
+        points: (n, 2) pixel positions (x, y) of the region [px], n >= 1.
+        shoulder: the estimated shoulder (x, y) [px].
+        hand_length_px: length of a hand [px].
+        predicted: the hand's predicted point (x, y) [px], or None when it is not being tracked.
+        root: the arm's body end in the previous frame (x, y) [px], or None.
+
+    Returns:
+        (tip, root): the two ends (x, y) [px], the hand end first.
+    """
+    e1 = points[np.argmax(_sq_dist(points, points.mean(axis=0)))]
+    e2 = points[np.argmax(_sq_dist(points, e1))]
+    if _known(root):
+        d1, d2 = (float(np.hypot(*(e - np.asarray(root)))) for e in (e1, e2))
+        if abs(d1 - d2) >= CLEAR_ROOT * hand_length_px:
+            return (e2, e1) if d1 < d2 else (e1, e2)
+    if _known(predicted):
+        d1, d2 = (float(np.hypot(*(e - np.asarray(predicted)))) for e in (e1, e2))
+        if abs(d1 - d2) >= CLEAR_PREDICTION * hand_length_px:
+            return (e1, e2) if d1 < d2 else (e2, e1)
+    s = np.asarray(shoulder, np.float64)
+    return (e1, e2) if np.sum((e1 - s) ** 2) >= np.sum((e2 - s) ** 2) else (e2, e1)
+
+
+def hand_point(
+    region: Region,
+    shoulder: tuple[float, float],
+    hand_length_px: float,
+    *,
+    predicted: tuple[float, float] | None = None,
+    root: tuple[float, float] | None = None,
+) -> HandPart:
+    """The hand part of a hand's (or bare arm's) skin region.
+
+    Args:
+        region: the skin region, not empty.
+        shoulder: the estimated shoulder (x, y) [px] of this hand's side.
+        hand_length_px: length of a hand [px].
+        predicted: where the hand is expected in this frame (x, y) [px], or None.
+        root: the arm's body end in the previous frame (x, y) [px], or None.
+
+    Returns:
+        The :class:`HandPart`: its centroid, box and area.
+    """
+    box = region.box
+    if box.width**2 + box.height**2 <= hand_length_px**2:
+        return HandPart(region.centroid, box, region.area_px)
+    points = region.points(max_points=1500)
+    if len(points) < 3:
+        return HandPart(region.centroid, box, region.area_px)
+    tip, body = hand_end(points, shoulder, hand_length_px, predicted=predicted, root=root)
+    near = points[_sq_dist(points, tip) <= (AXIS_REACH * hand_length_px) ** 2]
+    centred = near - near.mean(axis=0)
+    _, vectors = np.linalg.eigh(centred.T @ centred)
+    axis = vectors[:, 1]
+    if axis @ (body - tip) < 0:
+        axis = -axis
+    along = (near - tip) @ axis
+    along -= along.min()
+    ramp = SOFT_EDGE * hand_length_px
+    weight = np.clip((hand_length_px + ramp / 2.0 - along) / ramp, 0.0, 1.0)
+    inside = weight > 0
+    if inside.sum() == len(points):
+        return HandPart(region.centroid, box, region.area_px)
+    part, weight = near[inside], weight[inside]
+    step = max(1.0, float(np.sqrt(region.area_px / len(points))))  # grid spacing of points()
+    lo = np.floor(part.min(axis=0)).astype(int)
+    hi = np.ceil(part.max(axis=0) + step).astype(int)
+    x, y = weight @ part / weight.sum()
+    area = float(region.area_px * weight.sum() / len(points))
+    hand_box = Box(int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1]))
+    return HandPart((float(x), float(y)), hand_box, area, (float(body[0]), float(body[1])))
