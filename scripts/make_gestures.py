@@ -39,6 +39,124 @@ GREETING = [
 ]  # fmt: skip
 
 
+_SMILE = {
+    "raise_l_cornerlip": 200,
+    "raise_r_cornerlip": 200,
+    "stretch_l_cornerlip": 80,
+    "stretch_r_cornerlip": 80,
+}
+LEAVE_TAKING = [
+    (0.0, {}),
+    (0.5, {"skullbase_tilt": 12, "vt6_tilt": 6, **_SMILE}),
+    (
+        0.9,
+        {
+            "skullbase_tilt": 2,
+            "r_shoulder_flexion": 40,
+            "r_shoulder_abduct": -40,
+            "r_elbow_flexion": 100,
+            "r_shoulder_twisting": 20,
+            **_SMILE,
+        },
+    ),
+    (
+        1.2,
+        {
+            "r_shoulder_flexion": 40,
+            "r_shoulder_abduct": -45,
+            "r_elbow_flexion": 85,
+            "r_shoulder_twisting": 45,
+            "r_wrist_flexion": -15,
+            **_SMILE,
+        },
+    ),
+    (
+        1.5,
+        {
+            "r_shoulder_flexion": 40,
+            "r_shoulder_abduct": -40,
+            "r_elbow_flexion": 100,
+            "r_shoulder_twisting": 15,
+            "r_wrist_flexion": 15,
+            **_SMILE,
+        },
+    ),
+    (
+        1.8,
+        {
+            "r_shoulder_flexion": 40,
+            "r_shoulder_abduct": -45,
+            "r_elbow_flexion": 85,
+            "r_shoulder_twisting": 45,
+            "r_wrist_flexion": -15,
+            **_SMILE,
+        },
+    ),
+    (2.6, {}),
+]
+POINT_LEFT = [
+    (0.0, {}),
+    (
+        0.7,
+        {
+            "l_shoulder_flexion": 75,
+            "l_shoulder_abduct": 40,
+            "l_elbow_flexion": 8,
+            "l_wrist_pivot": 10,
+            "skullbase_torsion": 15,
+        },
+    ),
+    (
+        1.6,
+        {
+            "l_shoulder_flexion": 75,
+            "l_shoulder_abduct": 40,
+            "l_elbow_flexion": 8,
+            "l_wrist_pivot": 10,
+            "skullbase_torsion": 15,
+        },
+    ),
+    (2.4, {}),
+]
+POINT_RIGHT = [
+    (
+        t,
+        {
+            k.replace("l_", "r_", 1) if k.startswith("l_") else k: (
+                -v if k in ("l_shoulder_abduct", "skullbase_torsion") else v
+            )
+            for k, v in pose.items()
+        },
+    )
+    for t, pose in POINT_LEFT
+]
+NOD_YES = (
+    [(0.0, {})]
+    + [
+        (0.25 + 0.5 * k, {"skullbase_tilt": 16 if k % 2 == 0 else -4, "vc4_tilt": 4 if k % 2 == 0 else 0})
+        for k in range(5)
+    ]
+    + [(2.8, {})]
+)
+SHAKE_NO = (
+    [(0.0, {})]
+    + [
+        (0.25 + 0.45 * k, {"skullbase_torsion": 22 if k % 2 == 0 else -22, "skullbase_tilt": 3})
+        for k in range(5)
+    ]
+    + [(2.7, {})]
+)
+
+GESTURES = {
+    "greeting": GREETING,
+    "leave_taking": LEAVE_TAKING,
+    "point_left": POINT_LEFT,
+    "point_right": POINT_RIGHT,
+    "nod_yes": NOD_YES,
+    "shake_no": SHAKE_NO,
+}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> None:
     """Write every gesture (into ``--out``, default the package's gestures folder)."""
     import argparse
@@ -48,11 +166,12 @@ def main(argv: list[str] | None = None) -> None:
     out = parser.parse_args(argv).out
     avatar = load_avatar()
     out.mkdir(parents=True, exist_ok=True)
-    for name, keys in {"greeting": GREETING}.items():
+    for name, keys in GESTURES.items():
         poses = sample_keyframes(avatar, keys, fps=FPS)
         bap, fap = poses_to_animations(avatar, poses, fps=FPS, name=name)
         print(write_bap(bap, out / f"{name}.bap", version="3.2"))
-        print(write_fap(fap, out / f"{name}.fap"))
+        if any(avatar.joint(j).fap is not None for _, pose in keys for j in pose):
+            print(write_fap(fap, out / f"{name}.fap"))
 
 
 if __name__ == "__main__":

@@ -72,7 +72,9 @@ def sample_keyframes(
                 if not lo[j.qpos_index] <= key_q[k, j.qpos_index] <= hi[j.qpos_index]
             ]
             raise RetargetError(f"keyframe at {times[k]:g} s leaves the joint limits of {joints}")
-    t = np.arange(0.0, times[-1] - times[0] + 1e-9, 1.0 / fps) + times[0]
+    # Whole frames: the last frame falls on or just after the last keyframe, which it shows.
+    n_frames = int(np.ceil((times[-1] - times[0]) * fps - 1e-9)) + 1
+    t = times[0] + np.arange(n_frames) / fps
     index = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
     u = np.clip((t - times[index]) / (times[index + 1] - times[index]), 0.0, 1.0)
     w = (0.5 - 0.5 * np.cos(np.pi * u))[:, None]
