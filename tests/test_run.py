@@ -110,16 +110,18 @@ def test_bvh_read_back_by_an_independent_parser_matches_the_baps(synthetic_run):
 def test_synthetic_hands_and_head_follow_the_truth(synthetic_run, avatar):
     _, result, truth = synthetic_run
     hand_err, turn_err, nick_err = [], [], []
-    for pose, row in zip(result.pose_frames, truth, strict=True):
+    for pose, qpos, row in zip(result.pose_frames, result.poses, truth, strict=True):
         if row["present"] != "1":
             continue
-        data = avatar.new_data(pose.qpos)
+        data = avatar.new_data(qpos)  # the pose written and rendered (live motion + behaviours)
         for side in ("right", "left"):
             if pose.targets[side] is not None and int(row[f"{side}_hand_area_px"]) > 150:
                 true = np.array([float(row[f"{side}_hand_w{c}"]) for c in "xyz"])
                 hand_err.append(np.linalg.norm(avatar.site_position(data, HAND_POINT_SITES[side]) - true))
-        turn_err.append(abs(pose.turn_deg - float(row["turn_deg"])))
-        nick_err.append(abs(pose.nick_deg - float(row["nick_deg"])))
+        turn = np.degrees(qpos[avatar.joint("skullbase_torsion").qpos_index])
+        nick = np.degrees(qpos[avatar.joint("skullbase_tilt").qpos_index])
+        turn_err.append(abs(turn - float(row["turn_deg"])))
+        nick_err.append(abs(nick - float(row["nick_deg"])))
     assert np.median(hand_err) < HAND_TOLERANCE_M, f"hand error median {np.median(hand_err) * 100:.1f} cm"
     assert np.median(turn_err) < HEAD_TOLERANCE_DEG and np.median(nick_err) < HEAD_TOLERANCE_DEG
 

@@ -11,6 +11,7 @@ import argparse
 import logging
 import os
 import sys
+from pathlib import Path
 from collections.abc import Sequence
 
 # OpenCV and its FFmpeg print warnings of their own on a bad file or camera; the CLI reports the
@@ -101,6 +102,36 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_gesture_at(text: str) -> tuple[str, float]:
+    name, sep, at = text.rpartition("@")
+    if not sep:
+        raise RetargetError(f"--gesture takes NAME@SECONDS (e.g. greeting@2.0); got {text!r}")
+    try:
+        return name, float(at)
+    except ValueError as err:
+        raise RetargetError(f"--gesture time must be seconds, e.g. greeting@2.0; got {text!r}") from err
+
+
+def _behaviour_layers(args: argparse.Namespace, fps_hint: float = 25.0):  # noqa: ANN202
+    from retarget.avatar import load_avatar
+    from retarget.behaviours.expressions import parse_expression
+    from retarget.behaviours.gestures import load_gesture
+    from retarget.run import BehaviourLayers
+
+    avatar = load_avatar()
+    gestures = []
+    for text in args.gesture or []:
+        name, at = _parse_gesture_at(text)
+        gestures.append((load_gesture(name, avatar=avatar), at))
+    expression = parse_expression(args.expression) if args.expression else None
+    viseme_faps = None
+    if args.audio:
+        from retarget.behaviours.visemes import visemes_from_wav
+
+        viseme_faps = visemes_from_wav(args.audio, fps=fps_hint).mouth_faps
+    return BehaviourLayers(avatar, gestures=gestures, expression=expression, viseme_faps=viseme_faps)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from retarget.config import RunConfig
     from retarget.run import run, stderr_progress
@@ -116,12 +147,58 @@ def _cmd_run(args: argparse.Namespace) -> int:
         config=config,
         max_frames=args.max_frames,
         render=not args.no_render,
+        behaviour_layers=_behaviour_layers(args, _source_fps(source)),
         progress=None if live else stderr_progress("retarget run"),
         live_report=(lambda line: print(line, file=sys.stderr)) if live else None,
     )
     if sys.stderr.isatty() and not live:
         sys.stderr.write("\n")
     _report_run(result)
+    return 0
+
+
+def _source_fps(source: str | int) -> float:
+    if isinstance(source, int):
+        return 25.0
+    from tracking import TrackingError, open_source
+
+    try:
+        with open_source(source) as src:
+            return float(src.fps) if src.fps and src.fps > 0 else 25.0
+    except TrackingError:
+        return 25.0  # run() reports the problem
+
+
+def _cmd_gestures(args: argparse.Namespace) -> int:
+    from retarget.avatar import load_avatar
+    from retarget.behaviours.gestures import builtin_gestures, load_gesture
+
+    avatar = load_avatar()
+    for name, files in builtin_gestures().items():
+        gesture = load_gesture(name, avatar=avatar)
+        print(f"{name:14s} {gesture.duration_s:4.1f} s  {', '.join(f.name for f in files)}")
+    print("(any .bap file works too: retarget gesture PATH.bap)")
+    return 0
+
+
+def _cmd_gesture(args: argparse.Namespace) -> int:
+    from retarget.behaviours.gestures import builtin_gestures
+    from retarget.playback import play
+    from retarget.render import RenderSettings
+
+    shipped = builtin_gestures()
+    files = shipped.get(args.name) or [Path(args.name)]
+    if args.name not in shipped and not Path(args.name).is_file():
+        raise RetargetError(f"unknown gesture {args.name!r}; shipped gestures: {sorted(shipped)}")
+    result = play(
+        files,
+        out=args.out,
+        camera=args.camera,
+        settings=RenderSettings(width=640, height=480),
+        source_unit=args.source_unit,
+        progress=_Progress("rendering"),
+    )
+    _report_play(result)
     return 0
 
 
@@ -196,7 +273,24 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", default=None, metavar="FILE", help="a TOML config (camera set-up, ...)")
     run.add_argument("--max-frames", type=int, default=None, metavar="N", help="stop after N frames")
     run.add_argument("--no-render", action="store_true", help="write no videos (animation files only)")
+    run.add_argument(
+        "--gesture",
+        action="append",
+        metavar="NAME@SECONDS",
+        help="play a gesture at a time, e.g. greeting@2.0 (repeatable)",
+    )
+    run.add_argument("--expression", metavar="NAME:INTENSITY", help="e.g. joy:0.6 (0-1)")
+    run.add_argument("--audio", metavar="WAV", help="speech for the lips (visemes), a WAV file")
     run.set_defaults(func=_cmd_run)
+
+    gestures = sub.add_parser("gestures", help="list the shipped gestures")
+    gestures.set_defaults(func=_cmd_gestures)
+    gesture = sub.add_parser("gesture", help="render one gesture (shipped name or .bap path)")
+    gesture.add_argument("name", metavar="NAME")
+    gesture.add_argument("--out", default="gesture.mp4", help="output MP4 [default: %(default)s]")
+    gesture.add_argument("--camera", choices=CAMERAS, default="front", help="[default: %(default)s]")
+    _add_source_unit(gesture)
+    gesture.set_defaults(func=_cmd_gesture)
 
     demo = sub.add_parser(
         "demo", help="the whole pipeline on the built-in synthetic operator, scored against its truth"

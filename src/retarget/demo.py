@@ -62,18 +62,21 @@ def run_demo(
         truth = list(csv.DictReader(f))
     hand_errors: dict[str, list[float]] = {"right": [], "left": []}
     turn_errors, nick_errors = [], []
-    for pose, row in zip(result.pose_frames, truth, strict=False):
+    for pose, qpos, row in zip(result.pose_frames, result.poses, truth, strict=False):
         if row["present"] != "1":
             continue
-        data = avatar.new_data(pose.qpos)
+        data = avatar.new_data(qpos)
         for side in ("right", "left"):
             if pose.targets[side] is None:
                 continue
             true = np.array([float(row[f"{side}_hand_w{c}"]) for c in "xyz"])
             got = avatar.site_position(data, HAND_POINT_SITES[side])
             hand_errors[side].append(float(np.linalg.norm(got - true)) * 100)
-        turn_errors.append(abs(pose.turn_deg - float(row["turn_deg"])))
-        nick_errors.append(abs(pose.nick_deg - float(row["nick_deg"])))
+        turn, nick = (
+            np.degrees(qpos[avatar.joint(f"skullbase_{axis}").qpos_index]) for axis in ("torsion", "tilt")
+        )
+        turn_errors.append(abs(turn - float(row["turn_deg"])))
+        nick_errors.append(abs(nick - float(row["nick_deg"])))
     return DemoReport(
         clip=clip,
         result=result,

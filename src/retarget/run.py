@@ -24,7 +24,7 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,6 +34,9 @@ import numpy as np
 import numpy.typing as npt
 
 from retarget.avatar import Avatar, load_avatar
+from retarget.behaviours.gestures import Gesture
+from retarget.behaviours.idle import IdleSettings
+from retarget.behaviours.mixer import BehaviourMixer
 from retarget.config import RunConfig
 from retarget.exceptions import RetargetError
 from retarget.export import write_bvh
@@ -64,8 +67,8 @@ class RunResult:
         out_dir: the run folder.
         frames: frames processed.
         fps: the source's frame rate [Hz].
-        poses: (n, nq) avatar poses.
-        pose_frames: the pipeline's per-frame output.
+        poses: (n, nq) avatar poses written and rendered: live motion with the behaviour layers.
+        pose_frames: the pipeline's per-frame output (live motion alone).
         summary: the content of ``summary.json``.
     """
 
@@ -104,6 +107,7 @@ def run(
     render: bool = True,
     avatar_camera: str = "front",
     avatar_size: tuple[int, int] | None = None,
+    behaviour_layers: BehaviourLayers | None = None,
     progress: Callable[[int, int | None], None] | None = None,
     live_report: Callable[[str], None] | None = None,
 ) -> RunResult:
@@ -118,6 +122,8 @@ def run(
         render: write the two videos (off: animation files only, much faster).
         avatar_camera: the avatar camera for the videos.
         avatar_size: (width, height) of the avatar render [px]; default 4:3 at the input's height.
+        behaviour_layers: gestures, expression and speech layered over the live motion (default:
+            idle blinking and head motion where tracking is lost).
         progress: called as ``progress(done, total_or_None)`` per frame.
         live_report: for live sources, called about once a second with an fps/latency line.
 
@@ -139,7 +145,15 @@ def run(
     calibration = None if isinstance(source, int) else _calibrate(source, config, avatar, max_frames)
     observations: list = []
     pose_frames: list[PoseFrame] = []
-    stage_ms: dict[str, list[float]] = {"decode": [], "track": [], "render": [], "latency": []}
+    mixed_poses: list[npt.NDArray[np.float64]] = []
+    behaviours = behaviour_layers or BehaviourLayers(avatar)
+    stage_ms: dict[str, list[float]] = {
+        "decode": [],
+        "track": [],
+        "behaviours": [],
+        "render": [],
+        "latency": [],
+    }
     data = mujoco.MjData(avatar.model)
     tracker = Tracker()
     pipeline: Pipeline | None = None
@@ -180,9 +194,12 @@ def run(
                 pose = pipeline.process(obs)
                 observations.append(obs)
                 pose_frames.append(pose)
+                mixed = behaviours.mix(pose, obs)
+                mixed_poses.append(mixed)
                 t3 = time.perf_counter()
+                stage_ms["behaviours"].append((t3 - t2) * 1e3 - pipeline_ms(pipeline))
                 if renderer is not None:
-                    data.qpos[:] = pose.qpos
+                    data.qpos[:] = mixed
                     mujoco.mj_kinematics(avatar.model, data)
                     panel = renderer.render(data, avatar_camera)
                     avatar_writer.write(panel)  # type: ignore[union-attr]
@@ -197,8 +214,9 @@ def run(
                     progress(len(observations), total)
                 if live and live_report is not None and t4 - last_report > 1.0:
                     recent = stage_ms["latency"][-30:]
+                    capacity = 1e3 / max(float(np.mean(recent)), 1e-3)
                     live_report(
-                        f"{len(observations)} frames, {1e3 / max(float(np.mean(recent)), 1e-3):.1f} fps capacity, "
+                        f"{len(observations)} frames, {capacity:.1f} fps capacity, "
                         f"latency {np.median(recent):.1f} ms"
                     )
                     last_report = t4
@@ -223,7 +241,7 @@ def run(
             writer.close()
     if renderer is not None:
         renderer.close()
-    poses = np.array([p.qpos for p in pose_frames])
+    poses = np.array(mixed_poses)
     bap, fap = poses_to_animations(avatar, poses, fps=fps, name="animation")
     write_bap(bap, out / "animation.bap", version="3.2")
     write_fap(fap, out / "animation.fap")
@@ -235,6 +253,51 @@ def run(
     return RunResult(
         out_dir=out, frames=len(observations), fps=fps, poses=poses, pose_frames=pose_frames, summary=summary
     )
+
+
+def pipeline_ms(pipeline: Pipeline) -> float:
+    """The pipeline's own time for the last frame [ms] (map/filter, IK and head stages)."""
+    return sum(v[-1] for v in pipeline.timer.samples.values() if v)
+
+
+class BehaviourLayers:
+    """The behaviour layers of a run: gestures at times, an expression, visemes from speech.
+
+    Args:
+        avatar: the avatar.
+        gestures: (gesture, start time [s]) pairs.
+        expression: FAP 2 codes (select, intensity 0-63), or ``None`` for neutral.
+        viseme_faps: (n_frames, 68) mouth FAPs from speech, indexed by frame; ``None`` for none.
+        seed: idle behaviour seed.
+    """
+
+    def __init__(
+        self,
+        avatar: Avatar,
+        *,
+        gestures: Sequence[tuple[Gesture, float]] = (),
+        expression: tuple[int, int] | None = None,
+        viseme_faps: npt.NDArray[np.float64] | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.mixer = BehaviourMixer(avatar, idle=IdleSettings(seed=seed))
+        for gesture, at_s in gestures:
+            self.mixer.trigger(gesture, at_s)
+        if expression is not None:
+            self.mixer.set_expression(*expression)
+        self.viseme_faps = viseme_faps
+        self._frame = 0
+
+    def mix(self, pose: PoseFrame, obs) -> npt.NDArray[np.float64]:  # noqa: ANN001 - an Observation
+        """The final pose of one frame."""
+        parts = {f"{side}_arm" for side in ("right", "left") if pose.targets[side] is not None}
+        if obs.head.state.value != "lost":
+            parts.add("head")
+        faps = None
+        if self.viseme_faps is not None and self._frame < len(self.viseme_faps):
+            faps = self.viseme_faps[self._frame]
+        self._frame += 1
+        return self.mixer.mix(pose.time_s, live_qpos=pose.qpos, live_parts=parts, viseme_faps=faps)
 
 
 def _calibrate(source: str | Path, config: RunConfig, avatar: Avatar, max_frames: int | None):  # noqa: ANN202

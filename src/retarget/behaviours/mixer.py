@@ -138,13 +138,17 @@ class BehaviourMixer:
             live_parts: which parts the live pose really drives this frame (of :data:`PARTS`).
             viseme_faps: (68,) mouth FAPs from speech this frame, added to the expression.
         """
+        first = self._last_t is None
         dt = 0.04 if self._last_t is None else max(t_s - self._last_t, 0.0)
         self._last_t = t_s
         step = dt / self.blend_s if self.blend_s > 0 else 1.0
         for part in PARTS:
             target = 1.0 if (live_qpos is not None and part in live_parts) else 0.0
             w = self._live_w[part]
-            self._live_w[part] = min(w + step, target) if target > w else max(w - step, target)
+            if first:  # nothing shown yet: start where the live motion is
+                self._live_w[part] = target
+            else:
+                self._live_w[part] = min(w + step, target) if target > w else max(w - step, target)
         # Bottom layer: rest with idle head motion.
         q = self._rest.copy()
         turn, nick, roll = self._idle.head_deg(t_s)
