@@ -115,10 +115,11 @@ def test_far_end_of_a_bare_arm_and_centroid_of_a_hand() -> None:
     arm, hand = sorted(blob_map.blobs, key=lambda b: b.centroid[0])
     anchor = (240.0, 190.0)  # an estimated right shoulder
     region = grow_region(image, blob_map, [arm.label], arm.box.expanded(4), SkinConfig())
-    point, box, _ = hand_point(region, anchor, hand_length_px=50)
-    assert point[0] == pytest.approx(120 + 5, abs=6)  # at the hand, a little towards the wrist
-    assert point[1] == pytest.approx(330, abs=2)
-    assert box.width <= 62  # the hand part, not the forearm
+    part = hand_point(region, anchor, hand_length_px=50)
+    assert part.point[0] == pytest.approx(120 + 5, abs=6)  # at the hand, a little towards the wrist
+    assert part.point[1] == pytest.approx(330, abs=2)
+    assert part.box.width <= 62  # the hand part, not the forearm
+    assert part.root[0] > 200  # the body end is the elbow
     region = grow_region(image, blob_map, [hand.label], hand.box.expanded(4), SkinConfig())
-    point, _, _ = hand_point(region, (400.0, 190.0), hand_length_px=50)
-    assert point == pytest.approx((450, 330), abs=CENTROID_TOL_PX)  # compact: plain centroid
+    part = hand_point(region, (400.0, 190.0), hand_length_px=50)
+    assert part.point == pytest.approx((450, 330), abs=CENTROID_TOL_PX)  # compact: plain centroid

@@ -14,9 +14,9 @@ fingertips). The rule:
    is clear (or at the start), it is the end farther from the estimated shoulder. So a forearm
    raised to the face, whose hand is nearer the shoulder than its elbow, keeps its hand end.
 4. Near the hand end the arm's direction is the principal axis of the pixels within
-   ``AXIS_REACH`` hand lengths of it; the hand is the slice of pixels within one hand length of the
-   end along that axis (its far edge faded over ``SOFT_EDGE`` hand lengths), and the hand point is
-   the centroid of that slice.
+   ``AXIS_REACH`` hand lengths of it. The hand is the slice of pixels within one hand length of the
+   end along that axis, or up to the wrist where the width profile shows one (a palm seen flat is
+   wider than the wrist), its far edge faded over ``SOFT_EDGE``; the hand point is its centroid.
 
 The hand length [px] is an anthropometric guess from the head (a hand is about as long as the face
 is high, about 1.4 face widths; :class:`tracking.targets.MotionConfig`). A hand seen end-on is
@@ -41,6 +41,19 @@ AXIS_REACH = 1.5
 SOFT_EDGE = 0.2
 """The hand slice fades out over this many hand lengths around its end, so that its centroid does
 not jump when the cut moves across a wide forearm [-]."""
+
+WRIST_SEARCH = (0.75, 1.4)
+"""A wrist is searched this many hand lengths from the tip (foreshortened to stretched) [-]."""
+
+WRIST_END_MARGIN = 0.35
+"""No wrist is searched this close (in hand lengths) to the far end of the slice, where a forearm
+tapers to the elbow or the sleeve [-]."""
+
+WRIST_WINDOW = 0.125
+"""Widths are compared over this many hand lengths on either side of a candidate wrist [-]."""
+
+WRIST_DROP = 0.1
+"""A wrist is a drop of at least this fraction of the width from the hand to the forearm [-]."""
 
 CLEAR_ROOT = 0.25
 """The previous body end picks the body end when one end is nearer by this many hand lengths [-]."""
@@ -109,6 +122,35 @@ def hand_end(
     return (e1, e2) if np.sum((e1 - s) ** 2) >= np.sum((e2 - s) ** 2) else (e2, e1)
 
 
+def _wrist(along: npt.NDArray[np.float64], arm_end: float, hand_length_px: float) -> float:
+    """Where the hand ends along the arm [px from the tip]: a wrist or the anthropometric length.
+
+    The width profile of the slice (points per unit length) is searched within ``WRIST_SEARCH``
+    hand lengths of the tip for the largest relative drop from the hand side to the forearm side
+    (a palm seen flat is wider than the wrist); without a drop of at least ``WRIST_DROP`` the hand
+    length is kept (a hand seen edge-on is narrower than its forearm: no step to find).
+
+    Args:
+        along: (n,) distances of the slice's points from the tip along the arm [px].
+        arm_end: distance of the region's far (body) end from the tip [px].
+        hand_length_px: the anthropometric hand length [px].
+    """
+    half = max(2, int(round(WRIST_WINDOW * hand_length_px)))
+    lo = int(WRIST_SEARCH[0] * hand_length_px)
+    hi = int(min(WRIST_SEARCH[1] * hand_length_px, arm_end - WRIST_END_MARGIN * hand_length_px))
+    hi = min(hi, int(along.max()) - half)
+    if hi <= lo:
+        return hand_length_px
+    counts = np.bincount(along.astype(np.int64), minlength=hi + half + 1)
+    cumulative = np.concatenate(([0], np.cumsum(counts)))
+    cuts = np.arange(lo, hi)
+    before = cumulative[cuts] - cumulative[np.maximum(cuts - half, 0)]
+    after = cumulative[cuts + half] - cumulative[cuts]
+    drop = (before - after) / np.maximum(before, 1)
+    best = int(np.argmax(drop))
+    return float(cuts[best]) if drop[best] >= WRIST_DROP else hand_length_px
+
+
 def hand_point(
     region: Region,
     shoulder: tuple[float, float],
@@ -143,9 +185,11 @@ def hand_point(
     if axis @ (body - tip) < 0:
         axis = -axis
     along = (near - tip) @ axis
-    along -= along.min()
-    ramp = SOFT_EDGE * hand_length_px
-    weight = np.clip((hand_length_px + ramp / 2.0 - along) / ramp, 0.0, 1.0)
+    start = along.min()
+    along -= start
+    length = _wrist(along, float(np.max((points - tip) @ axis) - start), hand_length_px)
+    ramp = SOFT_EDGE * length
+    weight = np.clip((length + ramp / 2.0 - along) / ramp, 0.0, 1.0)
     inside = weight > 0
     if inside.sum() == len(points):
         return HandPart(region.centroid, box, region.area_px)

@@ -49,6 +49,10 @@ TOUCH_AREA_FRACTION = 0.85
 """Two hands in one blob touch side by side (rather than overlap) when the blob has at least this
 fraction of the sum of their usual region areas [-]."""
 
+TOUCH_REACH = 0.3
+"""A hand that was on the face still touches it when its hand part is this close to the head's
+blob [hand lengths] (else two cells)."""
+
 NECK_WIDTH = 0.6
 """Width of the neck zone below the head box [head widths]."""
 
@@ -191,7 +195,11 @@ class HandTracks:
         if region.is_empty:
             return None
         part = self._hand_part(region, head, side)
-        if head_label and self._touches(blob_map, part.box, head_label):
+        track = self.tracks[side]
+        reach = 2.0 * blob_map.factor
+        if track.state is TargetState.OCCLUDED:  # coming off the face: the wrist may be dark
+            reach = max(reach, TOUCH_REACH * self.config.motion.hand_length * head.box.width)
+        if head_label and self._touches(blob_map, part.box, head_label, reach):
             regions = self._update_on_face(frame, blob_map, side, [blob.label, head_label], head, skin)
             return regions[0] if regions else region
         self._measure(side, part, region, TargetState.TRACKED)
@@ -230,6 +238,8 @@ class HandTracks:
         cfg = self.config.motion
         track = self.tracks[side]
         decay = cfg.predicted_velocity_decay
+        if track.state is TargetState.OCCLUDED:  # its occluded frames do not count as unseen
+            track.missed = 0
         track.missed += 1
         if track.missed > cfg.max_predicted_frames:
             self._lose(side)
@@ -336,9 +346,9 @@ class HandTracks:
         )
 
     @staticmethod
-    def _touches(blob_map: BlobMap, box: Box, label: int) -> bool:
-        """True when cells of blob ``label`` lie within two cells of ``box``."""
-        return bool(blob_map.label_counts(box.expanded(2 * blob_map.factor))[label] > 0)
+    def _touches(blob_map: BlobMap, box: Box, label: int, reach_px: float) -> bool:
+        """True when cells of blob ``label`` lie within ``reach_px`` of ``box``."""
+        return bool(blob_map.label_counts(box.expanded(reach_px))[label] > 0)
 
     def reacquire(
         self,

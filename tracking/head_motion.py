@@ -1,29 +1,50 @@
 """Head turn and nick from facial feature motion relative to the face (paper, equations 1 and 2).
 
-A pure translation moves the facial features and the mean of all face pixels alike; a rotation moves
-the features (eyes, nose, mouth, on the front of the head) more than the face's outline. With the
-median of the tracked features ``(m_i, n_i)`` and the mean of all face skin pixels ``(p_i, q_i)`` in
-frame ``i`` [px]:
+Turn (the paper's method). A pure translation moves the facial features and the mean of all face
+pixels alike; a rotation about the vertical axis moves the features (eyes, nose, mouth, on the front
+of the head) across a face outline that stays put (the outline is the head's own silhouette). With
+the median of the tracked features ``(m_i, n_i)`` and the mean of all face skin pixels ``(p_i, q_i)``
+in frame ``i`` [px]:
 
     du = (m_i - m_{i-1}) - (p_i - p_{i-1}),    dv = (n_i - n_{i-1}) - (q_i - q_{i-1})      (1)
     dphi_u = sin(gamma * du * pi / 180),       dphi_v = sin(gamma * dv * pi / 180)          (2)
 
 Both medians are taken over the same features (those that survived from ``i-1`` to ``i``). ``gamma``
-[deg/px] converts relative motion to degrees; ``gamma * du`` is the rotation in degrees and the sine
+[deg/px] converts relative motion to degrees: ``gamma * du`` is the rotation in degrees and the sine
 is read in radians, i.e. the rate reported is ``degrees(sin(radians(gamma * du)))`` [deg/frame],
-which equals ``gamma * du`` for small motions and saturates softly for large ones.
+which equals ``gamma * du`` for small motions and saturates softly for large ones. ``gamma`` follows
+the face size: ``gamma = gamma_deg_per_face_width / face_width_px`` (set ``gamma_deg_per_px`` for
+the paper's fixed factor instead). The default, 130 degrees per face width, was calibrated on the
+synthetic operator (``retarget.synthetic``, head turns of +-25 degrees): a feature on the front of a
+head of radius ~0.55 face widths moves ``0.55 * dtheta`` face widths, ~100 deg per face width, and
+the face pixels' mean follows the features by about a quarter, since the visible face is not a flat
+disc but the front of a head.
 
-``gamma`` by default follows the face size: ``gamma = gamma_deg_per_face_width / face_width_px``,
-since a feature on the front of a head of radius ``r ~ 0.55 face widths`` moves ``r * dtheta`` for a
-rotation ``dtheta``, i.e. about ``57.3 / 0.55 ~ 100`` degrees per face width of relative motion. Set
-``gamma_deg_per_px`` for the paper's fixed factor instead.
+Nick. Equation 1 fails for a nod: the face's skin is bounded above and below by the hairline and
+the chin, which rotate with the head, so the mean of the face pixels moves down with a nod almost as
+much as the features (measured on the synthetic operator: 0.52 vs 0.55 px per degree; equation 1
+then anticorrelates with the nick). What a nod changes and a translation does not is the face's
+vertical extent: seen from the paper's camera, 30 degrees above the eyes, a head tilting down by
+``dtheta`` turns its face away, and the feature constellation's vertical scale ``s`` changes by
+``ds / s = -tan(30 deg) * dtheta``. Hence the default ``nick_cue="foreshortening"``:
 
-As the absolute angle cannot be observed, each frame the accumulated angle is multiplied by
-``pullback < 1`` before the new change is added, so the head returns to the central viewing direction.
+    dphi_v = sin(nick_foreshortening_deg * (1 - s) * pi / 180),
+
+with ``s`` the Theil-Sen (median of pairwise slopes) vertical scale between the features' positions
+in frames ``i-1`` and ``i``, robust to features on a static overlay, a blink or the mouth, and
+``nick_foreshortening_deg = 1 / tan(30 deg) rad = 99 deg``. An isotropic scale change (coming closer)
+reads as a nod up and is pulled back. ``nick_cue="relative_motion"`` is the paper's equation 1 for
+the nick, with the same ``gamma``.
+
+As the absolute angle cannot be observed, each frame the accumulated angle is multiplied by a factor
+below 1 (``pullback`` 0.97 for the turn, ``nick_pullback`` 0.94 for the nick: time constants of
+about 33 and 17 frames) before the new change is added, so the head returns to the central viewing
+direction. Both factors were chosen on the synthetic operator together with the real clips: a
+factor nearer 1 follows slow turns better but lets noise (speech, a smile) accumulate.
 
 Sign convention (MPEG-4 ``head_yaw`` / ``head_pitch``, frontal camera, image x right, y down):
 ``turn > 0`` when the person turns to their own left (the face moves towards image right), and
-``nick > 0`` when the head tilts down (the face moves towards image bottom).
+``nick > 0`` when the head tilts down (the face moves towards image bottom, and is foreshortened).
 """
 
 from __future__ import annotations
@@ -32,11 +53,15 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from tracking.exceptions import ConfigError
 from tracking.features import FeatureStep, column_median
 
-__all__ = ["HeadMotion", "HeadMotionConfig", "HeadMotionEstimator"]
+__all__ = ["NICK_CUES", "HeadMotion", "HeadMotionConfig", "HeadMotionEstimator", "vertical_scale"]
+
+NICK_CUES = ("foreshortening", "relative_motion")
+"""Valid values of :attr:`HeadMotionConfig.nick_cue`."""
 
 
 @dataclass(frozen=True)
@@ -46,14 +71,26 @@ class HeadMotionConfig:
     Attributes:
         gamma_deg_per_face_width: rotation per face width of relative feature motion [deg].
         gamma_deg_per_px: the paper's fixed scale factor [deg/px]; overrides the above when set.
-        pullback: factor < 1 applied to the accumulated angles each frame (drift pull-back) [-].
+        pullback: factor < 1 applied to the accumulated turn each frame (drift pull-back) [-].
+        nick_pullback: the same for the nick; None = ``pullback``. The default is stronger than
+            the turn's, as the foreshortening cue is noisier (expressions, a blink) [-].
+        nick_cue: ``"foreshortening"`` (vertical scale of the features, the default) or
+            ``"relative_motion"`` (the paper's equation 1, as for the turn).
+        nick_foreshortening_deg: nick per relative vertical compression of the features [deg]:
+            ``1 / tan(camera pitch)`` in radians, 99 deg for a camera looking 30 deg down.
+        min_pair_separation: feature pairs closer than this vertically do not vote for the scale
+            [face heights].
         min_features: fewer tracked features give no change in that frame [-].
         max_step_deg: a per-frame change larger than this is an outlier and ignored [deg].
     """
 
-    gamma_deg_per_face_width: float = 100.0
+    gamma_deg_per_face_width: float = 130.0
     gamma_deg_per_px: float | None = None
     pullback: float = 0.97
+    nick_pullback: float | None = 0.94
+    nick_cue: str = "foreshortening"
+    nick_foreshortening_deg: float = 100.0
+    min_pair_separation: float = 0.1
     min_features: int = 5
     max_step_deg: float = 15.0
 
@@ -70,6 +107,17 @@ class HeadMotionConfig:
             raise ConfigError(
                 f"head_motion.pullback must be in [0, 1) (a factor below 1 against drift), got "
                 f"{self.pullback}"
+            )
+        if self.nick_pullback is not None and not 0.0 <= self.nick_pullback < 1.0:
+            raise ConfigError(
+                f"head_motion.nick_pullback must be in [0, 1) or unset, got {self.nick_pullback}"
+            )
+        if self.nick_cue not in NICK_CUES:
+            raise ConfigError(f"head_motion.nick_cue must be one of {list(NICK_CUES)}, got {self.nick_cue!r}")
+        if not self.nick_foreshortening_deg > 0 or not 0 <= self.min_pair_separation < 1:
+            raise ConfigError(
+                "head_motion: need nick_foreshortening_deg > 0 [deg] and 0 <= min_pair_separation < 1 "
+                f"[face heights], got {self.nick_foreshortening_deg} and {self.min_pair_separation}"
             )
         if self.min_features < 1 or not self.max_step_deg > 0:
             raise ConfigError(
@@ -90,6 +138,8 @@ class HeadMotion:
         du_px: relative horizontal feature motion, equation 1 [px].
         dv_px: relative vertical feature motion, equation 1 [px].
         valid: False when this frame gave no change (too few features, occlusion, outlier).
+        vertical_scale: vertical scale of the features from the previous frame to this one [-]
+            (1 = unchanged; NaN when not measured).
     """
 
     turn_deg: float
@@ -99,13 +149,40 @@ class HeadMotion:
     du_px: float
     dv_px: float
     valid: bool
+    vertical_scale: float = math.nan
+
+
+def vertical_scale(
+    previous_px: npt.NDArray[np.float64], current_px: npt.NDArray[np.float64], min_separation_px: float
+) -> float:
+    """Theil-Sen vertical scale of a feature set between two frames (NaN when undetermined).
+
+    Args:
+        previous_px: (n, 2) feature positions (x, y) in the previous frame [px].
+        current_px: (n, 2) the same features in this frame [px].
+        min_separation_px: pairs closer than this vertically (in the previous frame) are skipped [px].
+
+    Returns:
+        The median over feature pairs of (y_i - y_j) now / (y_i - y_j) before [-]; NaN with fewer
+        than 8 usable pairs.
+    """
+    n = len(previous_px)
+    if n < 4:
+        return math.nan
+    i, j = np.triu_indices(n, 1)
+    before = previous_px[i, 1] - previous_px[j, 1]
+    usable = np.abs(before) >= max(min_separation_px, 1e-6)
+    if usable.sum() < 8:
+        return math.nan
+    now = current_px[i[usable], 1] - current_px[j[usable], 1]
+    return float(np.median(now / before[usable]))
 
 
 class HeadMotionEstimator:
-    """Integrates equations 1 and 2 over frames, with the drift pull-back.
+    """Integrates the turn and nick changes over frames, with the drift pull-back.
 
     Args:
-        config: scale factor, pull-back and gates.
+        config: scale factors, nick cue, pull-back and gates.
     """
 
     def __init__(self, config: HeadMotionConfig | None = None) -> None:
@@ -133,32 +210,53 @@ class HeadMotionEstimator:
         face_mean_previous_px: tuple[float, float],
         face_mean_current_px: tuple[float, float],
         face_width_px: float,
+        face_height_px: float | None = None,
     ) -> HeadMotion:
-        """Apply equations 1 and 2 to one frame.
+        """Apply equations 1 and 2 (and the nick cue) to one frame.
 
         Args:
             step: feature positions before and now (same features).
             face_mean_previous_px: mean of all face pixels in the previous frame (p, q) [px].
             face_mean_current_px: mean of all face pixels in this frame [px].
             face_width_px: width of the head box, scales ``gamma`` [px].
+            face_height_px: height of the head box, scales the pair separation [px]; default
+                the width.
 
         Returns:
             The :class:`HeadMotion` of this frame.
         """
+        c = self.config
         means = (*face_mean_previous_px, *face_mean_current_px)
-        if step.tracked < self.config.min_features or not all(map(math.isfinite, means)):
+        if step.tracked < c.min_features or not all(map(math.isfinite, means)):
             return self.hold()
         med = column_median(np.hstack((step.previous_px, step.current_px)))
         du = float(med[2] - med[0]) - (face_mean_current_px[0] - face_mean_previous_px[0])
         dv = float(med[3] - med[1]) - (face_mean_current_px[1] - face_mean_previous_px[1])
         gamma = self.gamma(face_width_px)
         turn_rate = math.degrees(math.sin(math.radians(gamma * du)))
-        nick_rate = math.degrees(math.sin(math.radians(gamma * dv)))
-        if max(abs(turn_rate), abs(nick_rate)) > self.config.max_step_deg:
-            return self._step(0.0, 0.0, du, dv, valid=False)
-        return self._step(turn_rate, nick_rate, du, dv, valid=True)
+        height = face_width_px if face_height_px is None else face_height_px
+        scale = vertical_scale(step.previous_px, step.current_px, c.min_pair_separation * height)
+        if c.nick_cue == "relative_motion":
+            nick_rate = math.degrees(math.sin(math.radians(gamma * dv)))
+        elif math.isfinite(scale):
+            nick_rate = math.degrees(math.sin(math.radians(c.nick_foreshortening_deg * (1.0 - scale))))
+        else:
+            nick_rate = 0.0
+        if max(abs(turn_rate), abs(nick_rate)) > c.max_step_deg:
+            return self._step(0.0, 0.0, du, dv, valid=False, scale=scale)
+        return self._step(turn_rate, nick_rate, du, dv, valid=True, scale=scale)
 
-    def _step(self, turn_rate: float, nick_rate: float, du: float, dv: float, *, valid: bool):
-        self._turn = self.config.pullback * self._turn + turn_rate
-        self._nick = self.config.pullback * self._nick + nick_rate
-        return HeadMotion(self._turn, self._nick, turn_rate, nick_rate, du, dv, valid)
+    def _step(
+        self,
+        turn_rate: float,
+        nick_rate: float,
+        du: float,
+        dv: float,
+        *,
+        valid: bool,
+        scale: float = math.nan,
+    ) -> HeadMotion:
+        c = self.config
+        self._turn = c.pullback * self._turn + turn_rate
+        self._nick = (c.pullback if c.nick_pullback is None else c.nick_pullback) * self._nick + nick_rate
+        return HeadMotion(self._turn, self._nick, turn_rate, nick_rate, du, dv, valid, scale)

@@ -55,7 +55,7 @@ class MotionConfig:
     predicted_velocity_decay: float = 0.8
     max_predicted_frames: int = 8
     max_occluded_frames: int = 50
-    head_max_predicted_frames: int = 10
+    head_max_predicted_frames: int = 5
     search_margin: float = 0.3
     hand_length: float = 1.45
     shoulder_dx: float = 1.0

@@ -278,7 +278,9 @@ class Tracker:
             previous_mean = self._face_mean
             head.measure(mean, box, box, state=TargetState.TRACKED, confidence=1.0, alpha=alpha)
             head.ref_area_px = 0.9 * head.ref_area_px + 0.1 * area
-            self._motion = self._head_motion.update(self._step, previous_mean, mean, box.width)
+            self._motion = self._head_motion.update(
+                self._step, previous_mean, mean, box.width, face_height_px=box.height
+            )
             self._features.prepare(frame, box, face)
         self._face_mean = (float(head.point[0]), float(head.point[1]))
         return True

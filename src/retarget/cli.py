@@ -11,8 +11,8 @@ import argparse
 import logging
 import os
 import sys
-from pathlib import Path
 from collections.abc import Sequence
+from pathlib import Path
 
 # OpenCV and its FFmpeg print warnings of their own on a bad file or camera; the CLI reports the
 # problem itself, in one line. (-8 = AV_LOG_QUIET)
