@@ -141,3 +141,21 @@ def test_demo_runs_the_pipeline_and_scores_it(tmp_path):
 def test_bad_size_option(size):
     result = run("play", "x.bap", "--size", size)
     assert_one_line_error(result, r"WIDTHxHEIGHT")
+
+
+def test_gestures_are_listed_and_rendered(tmp_path):
+    listing = run("gestures")
+    assert listing.returncode == 0
+    for name in ("greeting", "leave_taking", "point_left", "point_right", "nod_yes", "shake_no"):
+        assert name in listing.stdout
+    out = tmp_path / "g.mp4"
+    result = run("gesture", "nod_yes", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert out.stat().st_size > 1000
+    assert_one_line_error(run("gesture", "moonwalk"), r"unknown gesture 'moonwalk'")
+
+
+def test_run_behaviour_options_are_checked(tmp_path):
+    assert_one_line_error(run("run", "x.mp4", "--gesture", "greeting"), r"NAME@SECONDS")
+    assert_one_line_error(run("run", "x.mp4", "--expression", "smug:0.5"), r"unknown expression 'smug'")
+    assert_one_line_error(run("run", "x.mp4", "--gesture", "moonwalk@1"), r"unknown gesture 'moonwalk'")
