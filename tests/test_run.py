@@ -229,3 +229,29 @@ def test_bad_inputs_give_one_clear_line(tmp_path, shared_data):
         _cli("run", str(shared_data / "video/comprendpas.mpg"), "--config", str(bad)), r"malformed TOML"
     )
     assert not (tmp_path / "out" / "summary.json").exists()
+
+
+def test_behaviour_layers_show_in_the_written_animation(tmp_path, shared_data, avatar):
+    """Speech moves the jaw, an expression holds the lip corners up, and a gesture plays on the
+    arms the tracker does not drive (head_nodding.mp4 shows no hands)."""
+    from retarget.behaviours import load_gesture, parse_expression, visemes_from_wav
+    from retarget.run import BehaviourLayers
+
+    speech = visemes_from_wav(shared_data / "fba/xface/sample.wav", fps=29.97)
+    layers = BehaviourLayers(
+        avatar,
+        gestures=[(load_gesture("greeting", avatar=avatar), 2.0)],
+        expression=parse_expression("joy:0.8"),
+        viseme_faps=speech.faps,
+    )
+    result = run(shared_data / "video/head_nodding.mp4", tmp_path, render=False, behaviour_layers=layers)
+    fap = read_fap(tmp_path / "animation.fap")
+    jaw = fap.values[:, 2].astype(float)
+    n = min(len(jaw), len(speech.faps))
+    assert np.corrcoef(jaw[:n], speech.faps[:n, 2])[0, 1] > 0.9  # the jaw follows the speech
+    assert np.all(fap.values[10:, 58] > 50)  # raise_l_cornerlip_o: joy holds the corners up
+    flexion = result.poses[:, avatar.joint("r_shoulder_flexion").qpos_index]
+    t = np.arange(len(flexion)) / result.fps
+    assert flexion[(t > 2.4) & (t < 3.6)].max() > np.radians(25)  # the greeting's raised arm
+    assert np.abs(flexion[t < 1.9] - flexion[0]).max() < np.radians(2)  # not before it starts
+    assert np.abs(np.diff(result.poses, axis=0)).max() < 0.3  # no jumps
