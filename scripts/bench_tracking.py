@@ -8,6 +8,7 @@ timings vary from pass to pass.
 
     python scripts/bench_tracking.py                 # all clips in ../shared/data/video
     python scripts/bench_tracking.py --max-frames 50 --clips comprendpas.mpg
+    python scripts/bench_tracking.py --clips /tmp/operator/operator.mp4   # any clip by its path
 """
 
 from __future__ import annotations
@@ -75,7 +76,9 @@ def _cell(values: np.ndarray) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA, help="folder of the clips")
-    parser.add_argument("--clips", nargs="*", default=list(CLIPS), help="clip file names")
+    parser.add_argument(
+        "--clips", nargs="*", default=list(CLIPS), help="clip file names in --data, or absolute paths"
+    )
     parser.add_argument("--sizes", nargs="*", default=list(SIZES), choices=list(SIZES))
     parser.add_argument("--max-frames", type=int, default=None, help="frames per clip and size")
     parser.add_argument(
@@ -102,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     print(header)
     print("-" * len(header))
     for name in args.clips:
-        path = args.data / name
+        path = Path(name) if Path(name).is_absolute() else args.data / name
         for label in args.sizes:
             try:
                 passes = [

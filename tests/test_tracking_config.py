@@ -26,6 +26,17 @@ def test_from_toml(tmp_path: Path) -> None:
     assert config.adaptive_skin
 
 
+def test_the_papers_equation_1_nick_from_toml(tmp_path: Path) -> None:
+    path = tmp_path / "tracker.toml"
+    path.write_text('[head_motion]\nnick_cue = "relative_motion"\ngamma_deg_per_px = 0.5\n')
+    config = TrackerConfig.from_toml(path)
+    assert config.head_motion.nick_cue == "relative_motion"
+    assert config.head_motion.gamma_deg_per_px == 0.5
+    path.write_text('[head_motion]\nnick_cue = "sideways"\n')
+    with pytest.raises(ConfigError, match=r"nick_cue must be one of \['foreshortening', 'relative_motion'\]"):
+        TrackerConfig.from_toml(path)
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [

@@ -29,7 +29,7 @@ SIZE = (640, 480)
 FPS = 30.0
 MEDIAN_ERROR_PX = 3.0
 P95_ERROR_PX = 8.0
-ARM_MEDIAN_ERROR_PX = 9.0  # far end of a bare arm: one hand length from the tip, wrist included
+ARM_MEDIAN_ERROR_PX = 9.0  # hand at the end of a bare arm: its slice of one hand length (or to the wrist)
 REACQUIRE_FRAMES = 8
 MIN_TRACKED_FRACTION = 0.95
 
@@ -172,16 +172,20 @@ def test_blank_frames_give_not_found() -> None:
 
 
 def bare_arms(t: int) -> tuple[np.ndarray, Truth]:
-    """Bare arms from the shoulders, going from hanging to a shrug (hands out at elbow height)."""
+    """Bare arms from the shoulders, going from hanging to a shrug (hands out at elbow height).
+
+    Proportions of a person: the hand (an ellipse along the forearm) is about as long as the face is
+    high (1.4 face widths), the forearm a little longer.
+    """
     s = 0.5 - 0.5 * math.cos(t / 10)
     right = (228 - 110 * s, 420 - 100 * s)
     left = (412 + 110 * s, 420 - 100 * s)
+    limbs = []
+    for hand, elbow, shoulder in ((right, (228, 325), (255, 230)), (left, (412, 325), (385, 230))):
+        angle = math.degrees(math.atan2(hand[1] - elbow[1], hand[0] - elbow[0]))
+        limbs.append(LimbSpec(hand, axes=(37.0, 15.0), elbow=elbow, shoulder=shoulder, angle_deg=angle))
     image = render_scene(
-        SIZE,
-        head=HeadSpec((320, 110)),
-        right=LimbSpec(right, elbow=(228, 325), shoulder=(255, 230)),
-        left=LimbSpec(left, elbow=(412, 325), shoulder=(385, 230)),
-        seed=t,
+        SIZE, head=HeadSpec((320, 150), axes=(26, 34)), right=limbs[0], left=limbs[1], seed=t
     )
     return image, {"right": right, "left": left}
 

@@ -281,14 +281,18 @@ class Region:
     def points(self, max_points: int = 1500) -> npt.NDArray[np.float64]:
         """(n, 2) pixel centres (x, y) [px] of the region on a regular grid of at most ~max_points.
 
-        The mask is sampled again every ``k``-th cell (``k`` chosen from the area), which keeps
-        the cost bounded for large regions (whole arms, huge frames) at a sub-pixel cost in accuracy.
+        The mask is sampled again at the middle cell of every ``k`` x ``k`` block (``k`` chosen
+        from the area), which keeps the cost bounded for large regions (whole arms, huge frames) at
+        a sub-pixel cost in accuracy and without a shift of the centroid.
         """
         cells = self.area_px / (self.stride * self.stride)
         k = max(1, int(np.sqrt(cells / max(max_points, 1))))
-        ys, xs = np.nonzero(self.mask[::k, ::k])
-        step = k * self.stride
-        return np.column_stack((xs * step + self.roi.x0, ys * step + self.roi.y0)).astype(np.float64)
+        off = k // 2
+        ys, xs = np.nonzero(self.mask[off::k, off::k])
+        s = self.stride
+        return np.column_stack(((xs * k + off) * s + self.roi.x0, (ys * k + off) * s + self.roi.y0)).astype(
+            np.float64
+        )
 
 
 def grow_region(

@@ -57,13 +57,16 @@ class BlobConfig:
 class TrackerConfig:
     """Every setting of :class:`tracking.Tracker`; the defaults are the paper's mode.
 
+    The one exception: the nick comes from the features' foreshortening (:mod:`tracking.head_motion`);
+    ``head_motion.nick_cue = "relative_motion"`` is the paper's equation 1 for it.
+
     Attributes:
         skin: fixed U,V skin thresholds.
         blobs: sub-sampling and blob size.
         init: automatic initialisation rules.
         motion: prediction, loss and hand-point rules.
         features: facial corner detection and LK tracking.
-        head_motion: turn/nick scale factor and drift pull-back.
+        head_motion: turn/nick scale factors, nick cue and drift pull-back.
         adaptive_skin: after initialisation, narrow the skin cloud around the face's colours
             (optional refinement; the default is the paper's fixed thresholds).
     """

@@ -19,8 +19,10 @@ fingertips). The rule:
    wider than the wrist), its far edge faded over ``SOFT_EDGE``; the hand point is its centroid.
 
 The hand length [px] is an anthropometric guess from the head (a hand is about as long as the face
-is high, about 1.4 face widths; :class:`tracking.targets.MotionConfig`). A hand seen end-on is
+is high, about 1.45 head-box widths; :class:`tracking.targets.MotionConfig`). A hand seen end-on is
 foreshortened, so its slice then reaches into the wrist; the error is a fraction of the difference.
+When the hand end lies on the frame's border the hand is out of view: the point is then the
+centroid of the arm's last ``CUT_SLICE`` hand lengths inside the frame, the visible part nearest it.
 """
 
 from __future__ import annotations
@@ -33,7 +35,11 @@ import numpy.typing as npt
 from tracking.blobs import Region
 from tracking.box import Box
 
-__all__ = ["HandPart", "hand_point"]
+__all__ = ["HandPart", "hand_end", "hand_point"]
+
+MAX_POINTS = 700
+"""A region is sampled on a grid of at most about this many points (its centroid to a fraction of
+a pixel, the cost bounded for whole arms and large frames) [-]."""
 
 AXIS_REACH = 1.5
 """Pixels within this many hand lengths of the hand end give the arm's local direction [-]."""
@@ -46,7 +52,7 @@ WRIST_SEARCH = (0.75, 1.4)
 """A wrist is searched this many hand lengths from the tip (foreshortened to stretched) [-]."""
 
 WRIST_END_MARGIN = 0.35
-"""No wrist is searched this close (in hand lengths) to the far end of the slice, where a forearm
+"""No wrist is searched this close (in hand lengths) to the region's body end, where a forearm
 tapers to the elbow or the sleeve [-]."""
 
 WRIST_WINDOW = 0.125
@@ -54,6 +60,10 @@ WRIST_WINDOW = 0.125
 
 WRIST_DROP = 0.1
 """A wrist is a drop of at least this fraction of the width from the hand to the forearm [-]."""
+
+CUT_SLICE = 0.5
+"""When the arm leaves the frame at its hand end, the hand point is the centroid of the arm's last
+this many hand lengths inside the frame: the visible point nearest the hand [-]."""
 
 CLEAR_ROOT = 0.25
 """The previous body end picks the body end when one end is nearer by this many hand lengths [-]."""
@@ -122,6 +132,20 @@ def hand_end(
     return (e1, e2) if np.sum((e1 - s) ** 2) >= np.sum((e2 - s) ** 2) else (e2, e1)
 
 
+def _principal_axis(points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Unit vector along the larger principal axis of a point set (closed form for 2 x 2)."""
+    centred = points - points.mean(axis=0)
+    sxx, syy = np.einsum("ij,ij->j", centred, centred)
+    sxy = float(centred[:, 0] @ centred[:, 1])
+    angle = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    return np.array([np.cos(angle), np.sin(angle)])
+
+
+def _on_border(p: npt.NDArray[np.float64], frame_size: tuple[int, int], margin: float) -> bool:
+    width, height = frame_size
+    return bool(p[0] < margin or p[1] < margin or p[0] > width - 1 - margin or p[1] > height - 1 - margin)
+
+
 def _wrist(along: npt.NDArray[np.float64], arm_end: float, hand_length_px: float) -> float:
     """Where the hand ends along the arm [px from the tip]: a wrist or the anthropometric length.
 
@@ -158,6 +182,7 @@ def hand_point(
     *,
     predicted: tuple[float, float] | None = None,
     root: tuple[float, float] | None = None,
+    frame_size: tuple[int, int] | None = None,
 ) -> HandPart:
     """The hand part of a hand's (or bare arm's) skin region.
 
@@ -167,6 +192,8 @@ def hand_point(
         hand_length_px: length of a hand [px].
         predicted: where the hand is expected in this frame (x, y) [px], or None.
         root: the arm's body end in the previous frame (x, y) [px], or None.
+        frame_size: (width, height) of the frame [px]; an arm whose hand end lies on the frame's
+            border has its hand outside the view: its point is then the visible end's centroid.
 
     Returns:
         The :class:`HandPart`: its centroid, box and area.
@@ -174,27 +201,30 @@ def hand_point(
     box = region.box
     if box.width**2 + box.height**2 <= hand_length_px**2:
         return HandPart(region.centroid, box, region.area_px)
-    points = region.points(max_points=1500)
+    points = region.points(max_points=MAX_POINTS)
     if len(points) < 3:
         return HandPart(region.centroid, box, region.area_px)
     tip, body = hand_end(points, shoulder, hand_length_px, predicted=predicted, root=root)
     near = points[_sq_dist(points, tip) <= (AXIS_REACH * hand_length_px) ** 2]
-    centred = near - near.mean(axis=0)
-    _, vectors = np.linalg.eigh(centred.T @ centred)
-    axis = vectors[:, 1]
+    axis = _principal_axis(near)
     if axis @ (body - tip) < 0:
         axis = -axis
     along = (near - tip) @ axis
     start = along.min()
     along -= start
-    length = _wrist(along, float(np.max((points - tip) @ axis) - start), hand_length_px)
+    step = max(1.0, float(np.sqrt(region.area_px / len(points))))  # grid spacing of points()
+    length = hand_length_px
+    cut = frame_size is not None and _on_border(tip, frame_size, 2.0 + step)
+    if cut:
+        length = CUT_SLICE * hand_length_px
+    else:
+        length = _wrist(along, float(np.max((points - tip) @ axis) - start), hand_length_px)
     ramp = SOFT_EDGE * length
     weight = np.clip((length + ramp / 2.0 - along) / ramp, 0.0, 1.0)
     inside = weight > 0
     if inside.sum() == len(points):
         return HandPart(region.centroid, box, region.area_px)
     part, weight = near[inside], weight[inside]
-    step = max(1.0, float(np.sqrt(region.area_px / len(points))))  # grid spacing of points()
     lo = np.floor(part.min(axis=0)).astype(int)
     hi = np.ceil(part.max(axis=0) + step).astype(int)
     x, y = weight @ part / weight.sum()

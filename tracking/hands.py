@@ -17,6 +17,10 @@ Per frame, each active hand is updated by how it relates to this frame's blobs
   blob, and the bisector split gives the reported points. OCCLUDED.
 - NONE: extrapolated with a decaying velocity for a few frames (PREDICTED), then LOST.
 
+Each hand also keeps its arm's body end (elbow or shoulder) from frame to frame: it tells which end
+of an arm blob is the hand (:func:`tracking.hand_point.hand_end`), also through frames where the
+forearm points at the camera and its blob is compact.
+
 A LOST hand is re-acquired from any unused blob that passes
 :func:`tracking.initialisation.is_hand_candidate`: with both hands lost, two candidates are assigned
 by image side (image left = the person's right) and one by its side of the face; with one hand lost,
@@ -95,6 +99,7 @@ class HandTracks:
         self.reported: dict[str, tuple[float, float]] = {side: _NAN2 for side in SIDES}
         self.roots: dict[str, tuple[float, float]] = {side: _NAN2 for side in SIDES}
         self.region_areas: dict[str, float] = {side: 0.0 for side in SIDES}
+        self._frame_size: tuple[int, int] | None = None
 
     def boxes(self) -> list[Box]:
         """Boxes of the active hands' hand parts [px]."""
@@ -130,6 +135,7 @@ class HandTracks:
         skin: SkinConfig,
     ) -> Region | None:
         """Begin tracking a hand on a blob; returns its region (None when it has no pixel)."""
+        self._frame_size = (blob_map.frame_width, blob_map.frame_height)
         region = grow_region(frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), skin)
         if region.is_empty:
             return None
@@ -162,6 +168,7 @@ class HandTracks:
         skin: SkinConfig,
     ) -> list[Region]:
         """Update the active hands from this frame's association; returns the grown regions."""
+        self._frame_size = (blob_map.frame_width, blob_map.frame_height)
         regions: list[Region] = []
         shared = [s for s, m in matches.items() if m.kind is MatchKind.SHARED]
         if len(shared) == 2 and matches["right"].blob is not None:
@@ -343,6 +350,7 @@ class HandTracks:
             self.config.motion.hand_length * max(head.box.width, 1),
             predicted=track.predicted_point() if predicted and track.active else None,
             root=self.roots[side] if predicted and track.active else None,
+            frame_size=self._frame_size,
         )
 
     @staticmethod

@@ -49,6 +49,7 @@ Sign convention (MPEG-4 ``head_yaw`` / ``head_pitch``, frontal camera, image x r
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -169,13 +170,20 @@ def vertical_scale(
     n = len(previous_px)
     if n < 4:
         return math.nan
-    i, j = np.triu_indices(n, 1)
+    i, j = _pairs(n)
     before = previous_px[i, 1] - previous_px[j, 1]
     usable = np.abs(before) >= max(min_separation_px, 1e-6)
-    if usable.sum() < 8:
+    if np.count_nonzero(usable) < 8:
         return math.nan
     now = current_px[i[usable], 1] - current_px[j[usable], 1]
-    return float(np.median(now / before[usable]))
+    return float(column_median((now / before[usable])[:, None])[0])
+
+
+@functools.lru_cache(maxsize=64)
+def _pairs(n: int) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """Index pairs i < j of n items (cached: the feature count takes few values)."""
+    i, j = np.triu_indices(n, 1)
+    return i, j
 
 
 class HeadMotionEstimator:

@@ -27,9 +27,10 @@ class TargetState(str, enum.Enum):
     """How a target's position in this frame was obtained."""
 
     TRACKED = "tracked"
-    """Measured from its own skin region."""
+    """Measured from its own skin region (for two hands touching side by side in one blob: its side
+    of the blob, split between the hands)."""
     OCCLUDED = "occluded"
-    """Touching or overlapping another target; measured from the visible part or held."""
+    """Touching the face, or overlapping the other hand; measured from the visible part or held."""
     PREDICTED = "predicted"
     """Not seen in this frame; extrapolated from its previous motion (briefly)."""
     LOST = "lost"
@@ -50,8 +51,8 @@ class HandObservation:
     """One hand in one frame.
 
     Attributes:
-        point_px: hand position (x, y) [px]: the centre of gravity of the hand's skin region, or
-            of its far end when the blob is a whole bare arm; NaN when LOST.
+        point_px: hand position (x, y) [px]: the centre of gravity of the hand's own skin pixels
+            (its hand part when the blob is a bare forearm or arm); NaN when LOST.
         box: box around the hand part [px]; ``EMPTY_BOX`` when LOST.
         confidence: 0 (unknown) .. 1 (clearly seen) [-].
         state: how the point was obtained.

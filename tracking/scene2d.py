@@ -2,8 +2,9 @@
 
 For tests and demos of the tracker without any renderer (no MuJoCo): a textured head ellipse, two
 hand ellipses, optionally bare forearms, drawn with OpenCV on a noisy cloth background. The head's
-texture can be shifted relative to its outline, which is what a head rotation does to the facial
-features (paper, section 5), while a translation moves outline and texture together.
+texture can be shifted relative to its outline, which is what a head turn does to the facial
+features (paper, section 5), or compressed vertically, which is what a nod does to them seen from a
+camera above the head, while a translation moves outline and texture together.
 
 The texture spots are darker but still skin-coloured, so shifting them changes neither the skin mask
 nor the mean of the face pixels, only the features.
@@ -38,12 +39,15 @@ class HeadSpec:
         center: centre of the outline (x, y) [px].
         axes: half-axes (a, b) [px].
         texture_shift: shift of the texture relative to the outline (dx, dy) [px].
+        texture_scale_y: vertical scale of the texture about the outline's centre [-] (below 1:
+            the face foreshortened, as when it tilts away from a camera above it).
         seed: seed of the texture pattern.
     """
 
     center: tuple[float, float]
     axes: tuple[float, float] = (40.0, 52.0)
     texture_shift: tuple[float, float] = (0.0, 0.0)
+    texture_scale_y: float = 1.0
     seed: int = 7
 
 
@@ -57,6 +61,7 @@ class LimbSpec:
         elbow: elbow point (x, y) [px] for a bare forearm, or None for a sleeve.
         shoulder: shoulder point (x, y) [px] for a bare upper arm too, or None.
         forearm_width: width of the forearm and upper arm [px].
+        angle_deg: rotation of the hand ellipse's first axis from image x, clockwise on screen [deg].
     """
 
     center: tuple[float, float]
@@ -64,6 +69,7 @@ class LimbSpec:
     elbow: tuple[float, float] | None = None
     shoulder: tuple[float, float] | None = None
     forearm_width: float = 22.0
+    angle_deg: float = 0.0
 
 
 def _texture(seed: int, axes: tuple[float, float]) -> list[tuple[int, int, int]]:
@@ -128,7 +134,7 @@ def render_scene(
                 c = (int(round(limb.shoulder[0])), int(round(limb.shoulder[1])))
                 cv2.line(image, c, a, SKIN_BGR, thickness, cv2.LINE_AA)
         axes = (int(round(limb.axes[0] * scale)), int(round(limb.axes[1] * scale)))
-        cv2.ellipse(image, fixed(limb.center), axes, 0, 0, 360, SKIN_BGR, -1, cv2.LINE_AA, shift)
+        cv2.ellipse(image, fixed(limb.center), axes, limb.angle_deg, 0, 360, SKIN_BGR, -1, cv2.LINE_AA, shift)
     if head is not None:
         cx, cy = head.center
         axes = (int(round(head.axes[0] * scale)), int(round(head.axes[1] * scale)))
@@ -138,7 +144,7 @@ def render_scene(
         spots = np.zeros_like(outline)
         dx, dy = head.texture_shift
         for ox, oy, r in _texture(head.seed, head.axes):
-            centre = fixed((cx + ox + dx, cy + oy + dy))
+            centre = fixed((cx + ox + dx, cy + oy * head.texture_scale_y + dy))
             cv2.circle(spots, centre, int(r * scale), 255, -1, cv2.LINE_8, shift)
         sel = (spots > 0) & (outline > 0)
         image[sel] = SKIN_DARK_BGR

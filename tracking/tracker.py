@@ -7,14 +7,17 @@ Per frame (paper, sections 3 to 5):
 3. Tracking: the head box is predicted from its motion, its blob is the one most present in it,
    and its skin region is grown at full resolution inside the grown box. The hands are matched to
    blobs jointly (:mod:`tracking.association`) and grown inside their blob's box; a bare arm's hand
-   is its far end (:func:`tracking.targets.hand_point`).
-4. Hand touching the face: the hand box's part outside the head box gives the hand's centre of
-   gravity; the head box is then moved by the median feature motion and the head rotation is held.
-5. Two hands in one blob: their pixels are split by the bisector of the two predicted points while
-   the predictions coast at constant velocity (identities follow the motion).
-6. Facial features and equations 1 and 2 give turn and nick (:mod:`tracking.head_motion`).
+   point is its hand part (:func:`tracking.hand_point.hand_point`).
+4. Hand touching the face: only the skin outside the head box (and the neck) counts for the hand
+   (:mod:`tracking.hands`). The head box keeps its size and is moved by the median feature motion
+   while a hand is in contact, or while its region is far wider or narrower than the tracked head
+   (an arm merged with the face), and the head rotation is held.
+5. Two hands in one blob: split between the hands when they touch side by side; coasting at
+   constant velocity when they overlap (identities follow the motion).
+6. Facial features give turn (equations 1 and 2) and nick (the features' foreshortening, or
+   equation 1; :mod:`tracking.head_motion`).
 7. Loss: an unseen hand is PREDICTED for a few frames, then LOST, and re-acquired from any new hand
-   candidate; a lost head restarts the search.
+   candidate; a lost head restarts the search (after ``head_max_predicted_frames``).
 """
 
 from __future__ import annotations

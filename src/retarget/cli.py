@@ -128,7 +128,7 @@ def _behaviour_layers(args: argparse.Namespace, fps_hint: float = 25.0):  # noqa
     if args.audio:
         from retarget.behaviours.visemes import visemes_from_wav
 
-        viseme_faps = visemes_from_wav(args.audio, fps=fps_hint).faps
+        viseme_faps = visemes_from_wav(args.audio, fps=fps_hint).faps.astype(float)
     return BehaviourLayers(avatar, gestures=gestures, expression=expression, viseme_faps=viseme_faps)
 
 
