@@ -36,3 +36,9 @@ def test_bench_ik_prints_its_table():
     assert result.returncode == 0, result.stderr
     assert "IK, arms-only model (ours)" in result.stdout
     assert "render 640x480, CPU settings (ours)" in result.stdout
+
+
+def test_bench_bandwidth_prints_its_table(shared_data):
+    result = run_script("bench_bandwidth.py", "--vreng-clips", "1")
+    assert result.returncode == 0, result.stderr
+    assert "kbit/s" in result.stdout

@@ -141,19 +141,65 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if source is None:
         raise RetargetError("give a VIDEO file or --camera N")
     live = isinstance(source, int)
-    result = run(
-        source,
-        args.out,
-        config=config,
-        max_frames=args.max_frames,
-        render=not args.no_render,
-        behaviour_layers=_behaviour_layers(args, _source_fps(source)),
-        progress=None if live else stderr_progress("retarget run"),
-        live_report=(lambda line: print(line, file=sys.stderr)) if live else None,
-    )
+    streamer = None
+    if getattr(args, "to", None) or getattr(args, "vmc", None):
+        from retarget.avatar import load_avatar
+        from retarget.streaming import FrameStreamer, parse_address
+
+        streamer = FrameStreamer(
+            load_avatar(),
+            parse_address(args.to) if args.to else None,
+            parse_address(args.vmc) if args.vmc else None,
+        )
+    try:
+        result = run(
+            source,
+            args.out,
+            config=config,
+            max_frames=args.max_frames,
+            render=not args.no_render,
+            behaviour_layers=_behaviour_layers(args, _source_fps(source)),
+            on_frame=streamer,
+            progress=None if live else stderr_progress("retarget " + args.command),
+            live_report=(lambda line: print(line, file=sys.stderr)) if live else None,
+        )
+    finally:
+        if streamer is not None:
+            streamer.close()
     if sys.stderr.isatty() and not live:
         sys.stderr.write("\n")
     _report_run(result)
+    if streamer is not None:
+        seconds = result.frames / result.fps
+        print(
+            f"sent {streamer.frames} frames, {streamer.bytes} bytes of FBA "
+            f"({streamer.bytes * 8 / 1000 / max(seconds, 1e-9):.1f} kbit/s)"
+        )
+    return 0
+
+
+def _cmd_receive(args: argparse.Namespace) -> int:
+    from retarget.streaming import parse_address, receive
+
+    listen = parse_address(args.listen)
+    print(
+        f"listening on {listen[0]}:{listen[1]} (stops {args.idle_timeout:g} s after the stream ends)",
+        file=sys.stderr,
+    )
+    result = receive(
+        listen,
+        args.out,
+        allow_remote=args.allow_remote,
+        fps=args.fps,
+        duration_s=args.duration,
+        idle_timeout_s=args.idle_timeout,
+        render=not args.no_render,
+    )
+    s = result.stats
+    print(
+        f"received {s.received} packets ({s.bytes} bytes): {result.frames} frames decoded, {s.lost} lost, "
+        f"{s.duplicates} duplicates, {s.dropped_total} dropped -> {', '.join(str(f) for f in result.files)}"
+    )
     return 0
 
 
@@ -281,7 +327,29 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--expression", metavar="NAME:INTENSITY", help="e.g. joy:0.6 (0-1)")
     run.add_argument("--audio", metavar="WAV", help="speech for the lips (visemes), a WAV file")
-    run.set_defaults(func=_cmd_run)
+    run.add_argument("--vmc", metavar="HOST:PORT", help="also send the pose as VMC (OSC/UDP)")
+    run.set_defaults(func=_cmd_run, to=None)
+
+    send = sub.add_parser("send", help="run on a video or camera and send FBA packets (and VMC)")
+    for action in run._actions:  # the same options as run
+        if action.dest not in ("help",):
+            send._add_action(action)
+    send.add_argument("--to", required=True, metavar="HOST:PORT", help="where to send the FBA stream")
+    send.set_defaults(func=_cmd_run)
+
+    receive = sub.add_parser("receive", help="receive an FBA stream; write BAP/FAP and avatar.mp4")
+    receive.add_argument(
+        "--listen", default="127.0.0.1:9000", metavar="HOST:PORT", help="[default: %(default)s]"
+    )
+    receive.add_argument("--allow-remote", action="store_true", help="bind a non-loopback address")
+    receive.add_argument("--out", default="out/received", help="[default: %(default)s]")
+    receive.add_argument("--fps", type=float, default=25.0, help="frame rate of the output [Hz]")
+    receive.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    receive.add_argument(
+        "--idle-timeout", type=float, default=3.0, help="stop S seconds after the last packet"
+    )
+    receive.add_argument("--no-render", action="store_true", help="write no avatar.mp4")
+    receive.set_defaults(func=_cmd_receive)
 
     gestures = sub.add_parser("gestures", help="list the shipped gestures")
     gestures.set_defaults(func=_cmd_gestures)

@@ -108,6 +108,7 @@ def run(
     avatar_camera: str = "front",
     avatar_size: tuple[int, int] | None = None,
     behaviour_layers: BehaviourLayers | None = None,
+    on_frame: Callable[[float, npt.NDArray[np.float64]], None] | None = None,
     progress: Callable[[int, int | None], None] | None = None,
     live_report: Callable[[str], None] | None = None,
 ) -> RunResult:
@@ -124,6 +125,7 @@ def run(
         avatar_size: (width, height) of the avatar render [px]; default 4:3 at the input's height.
         behaviour_layers: gestures, expression and speech layered over the live motion (default:
             idle blinking and head motion where tracking is lost).
+        on_frame: called with (time [s], final pose) of every frame as it is made (e.g. to send it).
         progress: called as ``progress(done, total_or_None)`` per frame.
         live_report: for live sources, called about once a second with an fps/latency line.
 
@@ -196,6 +198,8 @@ def run(
                 pose_frames.append(pose)
                 mixed = behaviours.mix(pose, obs)
                 mixed_poses.append(mixed)
+                if on_frame is not None:
+                    on_frame(pose.time_s, mixed)
                 t3 = time.perf_counter()
                 stage_ms["behaviours"].append((t3 - t2) * 1e3 - pipeline_ms(pipeline))
                 if renderer is not None:

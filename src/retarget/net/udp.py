@@ -1,0 +1,332 @@
+"""FBA packets over UDP: a sender (one packet per frame) and a receiver with a bounded jitter buffer.
+
+The receiver listens on loopback unless ``allow_remote=True``. Each :meth:`FbaReceiver.poll` reads
+the waiting datagrams (at most ``max_packets_per_poll``) into one fixed buffer, checks them
+(size, CRC, header) and stores the good ones in a jitter buffer of ``buffer_frames`` slots. Frames
+leave the buffer in sequence order: at once when they are the next expected one, otherwise when the
+buffer is full or the oldest has waited ``max_delay_s``; the skipped sequence numbers count as lost.
+Output never goes backwards: a packet behind the last delivered frame is a duplicate (if seen in
+the last 64) or late (reordered) and is dropped. An intra frame with a new stream id, or far behind
+the current sequence, is a sender restart and resets the stream. Predictive frames whose reference
+is missing are dropped until the next intra frame. Memory is fixed: the receive buffer, the jitter
+slots, a 64-bit seen window and counters.
+"""
+
+from __future__ import annotations
+
+import logging
+import select
+import socket
+import time
+from dataclasses import dataclass, field
+
+from retarget.exceptions import RetargetError
+from retarget.net.codec import (
+    DEFAULT_MAX_PACKET_BYTES,
+    REASONS,
+    FbaDecoder,
+    FbaEncoder,
+    FbaFrame,
+    PacketError,
+    PacketHeader,
+    parse_header,
+    seq_delta,
+)
+
+logger = logging.getLogger(__name__)
+
+_LOOPBACK = ("127.0.0.1", "localhost", "::1")
+#: A jump back by more than this on an intra frame is treated as a sender restart.
+RESTART_WINDOW = 1000
+_SEEN_WINDOW = 64
+_RECV_BUFFER_BYTES = 65536
+
+
+class StreamError(RetargetError):
+    """A UDP FBA stream could not be opened (bad address, port in use, remote bind not allowed)."""
+
+
+@dataclass
+class StreamStats:
+    """Counters of one receiver (they only ever grow).
+
+    Attributes:
+        received: datagrams read.
+        bytes: bytes read.
+        decoded: frames decoded and returned.
+        dropped: reason -> datagrams dropped: the codec's reasons plus "duplicate", "late",
+            "stale_stream".
+        lost: sequence numbers skipped (never arrived in time).
+        duplicates: datagrams whose sequence number was already received.
+        reordered: datagrams arriving after a higher sequence number of the same stream.
+        restarts: sender restarts followed.
+    """
+
+    received: int = 0
+    bytes: int = 0
+    decoded: int = 0
+    dropped: dict[str, int] = field(
+        default_factory=lambda: dict.fromkeys((*REASONS, "duplicate", "late", "stale_stream"), 0)
+    )
+    lost: int = 0
+    duplicates: int = 0
+    reordered: int = 0
+    restarts: int = 0
+
+    @property
+    def dropped_total(self) -> int:
+        """All dropped datagrams."""
+        return sum(self.dropped.values())
+
+
+class FbaSender:
+    """Sends one FBA packet per frame to ``host:port`` over UDP.
+
+    Args:
+        host: destination address.
+        port: destination port.
+        intra_interval, quant_scale, stream_id, max_packet_bytes: see :class:`FbaEncoder`.
+    """
+
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        *,
+        intra_interval: int = 25,
+        quant_scale: int = 1,
+        stream_id: int | None = None,
+        max_packet_bytes: int = DEFAULT_MAX_PACKET_BYTES,
+    ) -> None:
+        self.address = (host, int(port))
+        self.encoder = FbaEncoder(
+            intra_interval=intra_interval,
+            quant_scale=quant_scale,
+            stream_id=stream_id,
+            max_packet_bytes=max_packet_bytes,
+        )
+        try:
+            self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        except OSError as err:
+            raise StreamError(f"cannot open a UDP socket: {err}") from err
+        self.packets_sent = 0
+        self.bytes_sent = 0
+
+    def send(self, frame: FbaFrame) -> int:
+        """Encode and send one frame; returns the packet size [bytes]."""
+        packet = self.encoder.encode(frame)
+        try:
+            self._sock.sendto(packet, self.address)
+        except OSError as err:
+            raise StreamError(f"cannot send to {self.address[0]}:{self.address[1]}: {err}") from err
+        self.packets_sent += 1
+        self.bytes_sent += len(packet)
+        return len(packet)
+
+    def close(self) -> None:
+        """Close the socket."""
+        self._sock.close()
+
+    def __enter__(self) -> FbaSender:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class FbaReceiver:
+    """Receives FBA packets on ``host:port`` and returns decoded frames in order.
+
+    Args:
+        host: address to bind; loopback unless ``allow_remote``.
+        port: port to bind (0 = any free port, see :attr:`port`).
+        allow_remote: allow binding a non-loopback address.
+        buffer_frames: jitter buffer slots (>= 1).
+        max_delay_s: longest time a frame waits for a missing earlier one [s] (0 = never wait).
+        max_packet_bytes: larger datagrams are dropped ("oversized").
+        max_packets_per_poll: datagrams read per :meth:`poll` at most.
+    """
+
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 0,
+        *,
+        allow_remote: bool = False,
+        buffer_frames: int = 8,
+        max_delay_s: float = 0.1,
+        max_packet_bytes: int = DEFAULT_MAX_PACKET_BYTES,
+        max_packets_per_poll: int = 256,
+    ) -> None:
+        if host not in _LOOPBACK and not allow_remote:
+            raise StreamError(
+                f"refusing to listen on {host!r}: only loopback ({', '.join(_LOOPBACK)}) unless "
+                "allow_remote=True (CLI: an explicit flag)"
+            )
+        if buffer_frames < 1 or max_packets_per_poll < 1 or max_delay_s < 0:
+            raise StreamError("buffer_frames and max_packets_per_poll must be >= 1, max_delay_s >= 0")
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        try:
+            self._sock = socket.socket(family, socket.SOCK_DGRAM)
+            self._sock.bind((host, int(port)))
+        except OSError as err:
+            raise StreamError(f"cannot listen on {host}:{port}: {err}") from err
+        self._sock.setblocking(False)
+        self.port: int = self._sock.getsockname()[1]
+        self.buffer_frames = buffer_frames
+        self.max_delay_s = max_delay_s
+        self.max_packet_bytes = max_packet_bytes
+        self.max_packets_per_poll = max_packets_per_poll
+        self.stats = StreamStats()
+        self._decoder = FbaDecoder(max_packet_bytes=max_packet_bytes)
+        self._recv = bytearray(_RECV_BUFFER_BYTES)
+        self._view = memoryview(self._recv)
+        # jitter buffer: fixed slots of (seq, arrival time, packet bytes) or None
+        self._slots: list[tuple[int, float, bytes] | None] = [None] * buffer_frames
+        self._stream: int | None = None
+        self._next: int | None = None  # next sequence number to deliver
+        self._highest: int | None = None  # highest sequence number received
+        self._seen = 0  # bit i: seq (highest - i) received
+
+    # ------------------------------------------------------------ public API
+
+    def poll(self, timeout_s: float = 0.0) -> list[FbaFrame]:
+        """Read waiting datagrams (waiting up to ``timeout_s`` [s] for the first) and return new frames.
+
+        Never raises for a bad datagram: it is counted in :attr:`stats` and dropped.
+        """
+        try:
+            readable, _, _ = select.select([self._sock], [], [], max(0.0, timeout_s))
+        except (OSError, ValueError):
+            return []
+        frames: list[FbaFrame] = []
+        if readable:
+            for _ in range(self.max_packets_per_poll):
+                try:
+                    n = self._sock.recv_into(self._recv)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError as err:  # e.g. ICMP port unreachable surfaced on Linux
+                    logger.debug("UDP receive error ignored: %s", err)
+                    continue
+                self._accept(self._view[:n], frames)
+        self._release(time.monotonic(), frames, force=False)
+        return frames
+
+    def flush(self) -> list[FbaFrame]:
+        """Deliver every buffered frame now (skipping gaps), e.g. at the end of a stream."""
+        frames: list[FbaFrame] = []
+        self._release(time.monotonic(), frames, force=True)
+        return frames
+
+    def buffered(self) -> int:
+        """Frames waiting in the jitter buffer."""
+        return sum(slot is not None for slot in self._slots)
+
+    def close(self) -> None:
+        """Close the socket."""
+        self._sock.close()
+
+    def __enter__(self) -> FbaReceiver:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------ internals
+
+    def _drop(self, reason: str) -> None:
+        self.stats.dropped[reason] += 1
+
+    def _accept(self, packet: memoryview, frames: list[FbaFrame]) -> None:
+        self.stats.received += 1
+        self.stats.bytes += len(packet)
+        try:
+            header = parse_header(packet, max_packet_bytes=self.max_packet_bytes)
+        except PacketError as err:
+            self._drop(err.reason)
+            return
+        if header.stream_id != self._stream or self._next is None:
+            if not header.intra:
+                self._drop("stale_stream" if self._stream is not None else "missing_reference")
+                return
+            self._restart(header, frames)
+        elif header.intra and seq_delta(header.seq, self._next) < -RESTART_WINDOW:
+            self._restart(header, frames)
+        self._track(header, bytes(packet), frames)
+
+    def _restart(self, header: PacketHeader, frames: list[FbaFrame]) -> None:
+        if self._stream is not None:
+            self._release(time.monotonic(), frames, force=True)
+            self.stats.restarts += 1
+            logger.info("FBA stream restarted: stream id %s -> %s", self._stream, header.stream_id)
+        self._stream = header.stream_id
+        self._next = header.seq
+        self._highest = (header.seq - 1) % (1 << 32)
+        self._seen = 0
+        self._slots = [None] * self.buffer_frames
+        self._decoder.reset()
+
+    def _track(self, header: PacketHeader, packet: bytes, frames: list[FbaFrame]) -> None:
+        if self._next is None or self._highest is None:
+            return
+        ahead = seq_delta(header.seq, self._highest)
+        if ahead > 0:
+            self._seen = ((self._seen << min(ahead, _SEEN_WINDOW)) | 1) & ((1 << _SEEN_WINDOW) - 1)
+            self._highest = header.seq
+        else:
+            back = -ahead
+            if back < _SEEN_WINDOW and self._seen >> back & 1:
+                self.stats.duplicates += 1
+                self._drop("duplicate")
+                return
+            if back < _SEEN_WINDOW:
+                self._seen |= 1 << back
+            self.stats.reordered += 1
+        if seq_delta(header.seq, self._next) < 0:
+            self._drop("late")
+            return
+        if all(slot is not None for slot in self._slots):  # full: give up waiting for the gap
+            self._skip_to_oldest()
+            self._deliver_in_order(frames)
+        free = next(i for i, slot in enumerate(self._slots) if slot is None)
+        self._slots[free] = (header.seq, time.monotonic(), packet)
+
+    def _skip_to_oldest(self) -> None:
+        waiting = [slot for slot in self._slots if slot is not None]
+        if waiting and self._next is not None:
+            oldest = min(waiting, key=lambda s: seq_delta(s[0], self._next))  # type: ignore[arg-type]
+            self.stats.lost += seq_delta(oldest[0], self._next)
+            self._next = oldest[0]
+
+    def _deliver_in_order(self, frames: list[FbaFrame]) -> None:
+        while self._next is not None:
+            index = next(
+                (i for i, slot in enumerate(self._slots) if slot is not None and slot[0] == self._next), None
+            )
+            if index is None:
+                return
+            packet = self._slots[index][2]  # type: ignore[index]
+            self._slots[index] = None
+            self._decode(packet, frames)
+            self._next = (self._next + 1) % (1 << 32)
+
+    def _release(self, now: float, frames: list[FbaFrame], *, force: bool) -> None:
+        while True:
+            self._deliver_in_order(frames)
+            waiting = [slot for slot in self._slots if slot is not None]
+            if not waiting:
+                return
+            oldest_arrival = min(slot[1] for slot in waiting)
+            if not (force or now - oldest_arrival >= self.max_delay_s):
+                return
+            self._skip_to_oldest()
+
+    def _decode(self, packet: bytes, frames: list[FbaFrame]) -> None:
+        try:
+            frame = self._decoder.decode(packet)
+        except PacketError as err:
+            self._drop(err.reason)
+            return
+        self.stats.decoded += 1
+        frames.append(frame)

@@ -1,0 +1,264 @@
+"""VMC protocol output (OSC over UDP): the avatar's pose as Unity humanoid bone rotations and blend shapes.
+
+Per frame one OSC bundle (VMC "Performer" -> "Marionette", https://protocol.vmc.info)::
+
+    /VMC/Ext/Root/Pos  "root" p.x p.y p.z q.x q.y q.z q.w
+    /VMC/Ext/Bone/Pos  <HumanBodyBones name> p.x p.y p.z q.x q.y q.z q.w   (one per mapped bone)
+    /VMC/Ext/Blend/Val <name> <value 0-1>   (Blink_L, Blink_R, A, I, U, E, O)
+    /VMC/Ext/Blend/Apply
+    /VMC/Ext/OK 1
+    /VMC/Ext/T <time [s]>
+
+Coordinates. The avatar (MuJoCo, right-handed) has x = the avatar's left, y = backwards, z = up.
+Unity (left-handed) has X = right, Y = up, Z = forward, and a humanoid faces +Z, so the avatar's
+own right is +X. Positions map as ``(X, Y, Z) = (-x, z, -y)``. That map M has determinant -1, so a
+rotation matrix R becomes ``M R M^T`` and a quaternion ``(w, x, y, z)`` (MuJoCo order) becomes
+``(X, Y, Z, W) = (x, -z, y, w)`` (Unity order x y z w): the vector part is ``-M v``.
+
+Bones. Each mapped body's rotation relative to its parent body (from ``data.xquat`` after
+``mj_kinematics``; every body frame is aligned with the world at the rest pose) is sent as the bone's
+local rotation. VRM/Unity humanoids are normalised in a T-pose (arms horizontal) while the avatar's
+rest is the H-Anim posture (arms down), so with ``tpose=True`` (default) each arm bone b gets an
+offset ``O_b`` (the arm lowered from the T-pose: +90 deg about Z for the left arm, -90 deg for the
+right) and its local rotation is ``O_parent^-1 R_local O_b``. Without it the local rotations are
+relative to the avatar's rest pose.
+
+Blend shapes. Blink_L/Blink_R are the upper eyelid closures (joint qpos / its upper limit, from
+FAPs 19/20). The A I U E O visemes come from FAP 1 (visemes 10 A:, 12 I, 14 U, 11 e, 13 Q) weighted by
+``viseme_blend / 63`` when a FAP frame is given, else A follows the jaw opening (FAP 3).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+from pythonosc import osc_bundle, osc_bundle_builder, osc_message, osc_message_builder, udp_client
+
+from retarget.avatar import Avatar
+from retarget.exceptions import RetargetError
+from retarget.net.codec import FbaFrame
+
+logger = logging.getLogger(__name__)
+
+#: avatar body -> Unity HumanBodyBones name, parents before children.
+BONE_MAP: dict[str, str] = {
+    "sacrum": "Hips",
+    "l3": "Spine",
+    "t6": "Chest",
+    "c4": "Neck",
+    "skull": "Head",
+    "l_eyeball": "LeftEye",
+    "r_eyeball": "RightEye",
+    "jaw": "Jaw",
+    "l_clavicle": "LeftShoulder",
+    "l_upperarm": "LeftUpperArm",
+    "l_forearm": "LeftLowerArm",
+    "l_hand": "LeftHand",
+    "r_clavicle": "RightShoulder",
+    "r_upperarm": "RightUpperArm",
+    "r_forearm": "RightLowerArm",
+    "r_hand": "RightHand",
+}
+
+#: Every Unity HumanBodyBones name (for validation by receivers and tests).
+UNITY_HUMAN_BONES = frozenset(
+    "Hips LeftUpperLeg RightUpperLeg LeftLowerLeg RightLowerLeg LeftFoot RightFoot Spine Chest Neck Head "
+    "LeftShoulder RightShoulder LeftUpperArm RightUpperArm LeftLowerArm RightLowerArm LeftHand RightHand "
+    "LeftToes RightToes LeftEye RightEye Jaw LeftThumbProximal LeftThumbIntermediate LeftThumbDistal "
+    "LeftIndexProximal LeftIndexIntermediate LeftIndexDistal LeftMiddleProximal LeftMiddleIntermediate "
+    "LeftMiddleDistal LeftRingProximal LeftRingIntermediate LeftRingDistal LeftLittleProximal "
+    "LeftLittleIntermediate LeftLittleDistal RightThumbProximal RightThumbIntermediate RightThumbDistal "
+    "RightIndexProximal RightIndexIntermediate RightIndexDistal RightMiddleProximal RightMiddleIntermediate "
+    "RightMiddleDistal RightRingProximal RightRingIntermediate RightRingDistal RightLittleProximal "
+    "RightLittleIntermediate RightLittleDistal UpperChest".split()
+)
+
+BLEND_SHAPES = ("Blink_L", "Blink_R", "A", "I", "U", "E", "O")
+#: MPEG-4 viseme number -> VRM vowel blend shape.
+VISEME_VOWELS = {10: "A", 12: "I", 14: "U", 11: "E", 13: "O"}
+
+_S = np.sqrt(0.5)
+#: Unity-frame offsets (x y z w) of the arm bones: the rest (arms down) relative to the T-pose.
+_TPOSE_OFFSETS = {
+    **dict.fromkeys(("LeftUpperArm", "LeftLowerArm", "LeftHand"), np.array([0.0, 0.0, _S, _S])),
+    **dict.fromkeys(("RightUpperArm", "RightLowerArm", "RightHand"), np.array([0.0, 0.0, -_S, _S])),
+}
+_IDENTITY_XYZW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+class VmcError(RetargetError):
+    """VMC output could not be set up or sent."""
+
+
+def quat_mujoco_to_unity(quat_wxyz: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """A rotation in the avatar frame, quaternion (w, x, y, z), as a Unity quaternion (x, y, z, w)."""
+    w, x, y, z = np.asarray(quat_wxyz, dtype=np.float64)
+    return np.array([x, -z, y, w])
+
+
+def position_mujoco_to_unity(pos: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """A position in the avatar frame [m] in Unity coordinates [m]."""
+    x, y, z = np.asarray(pos, dtype=np.float64)
+    return np.array([-x, z, -y])
+
+
+def _mul_xyzw(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
+    )
+
+
+def _conj_xyzw(q: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    return np.array([-q[0], -q[1], -q[2], q[3]])
+
+
+@dataclass(frozen=True)
+class BonePose:
+    """One bone of a VMC frame: Unity name, local position [m] and local rotation (x, y, z, w)."""
+
+    name: str
+    position: npt.NDArray[np.float64]
+    rotation_xyzw: npt.NDArray[np.float64]
+
+
+class VmcPoser:
+    """Computes VMC bone local rotations and blend shapes from avatar poses.
+
+    Args:
+        avatar: the loaded avatar.
+        tpose: express arm rotations relative to Unity's T-pose (see the module docstring).
+    """
+
+    def __init__(self, avatar: Avatar, *, tpose: bool = True) -> None:
+        self.avatar = avatar
+        self.tpose = tpose
+        model = avatar.model
+        self._data = mujoco.MjData(model)
+        self._bones: list[tuple[str, int, int, str | None]] = []
+        for body, bone in BONE_MAP.items():
+            body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+            if body_id < 0:
+                raise VmcError(f"avatar.xml has no body {body!r} for the VMC bone {bone}; edit BONE_MAP")
+            parent_id = int(model.body_parentid[body_id])
+            parent_bone = BONE_MAP.get(model.body(parent_id).name)
+            self._bones.append((bone, body_id, parent_id, parent_bone))
+        self._eyelids = {
+            "Blink_L": avatar.joint("close_t_l_eyelid"),
+            "Blink_R": avatar.joint("close_t_r_eyelid"),
+        }
+        self._jaw = avatar.joint("open_jaw")
+
+    def _offset(self, bone: str | None) -> npt.NDArray[np.float64]:
+        if not self.tpose or bone is None:
+            return _IDENTITY_XYZW
+        return _TPOSE_OFFSETS.get(bone, _IDENTITY_XYZW)
+
+    def bones(self, qpos: npt.ArrayLike) -> list[BonePose]:
+        """The mapped bones' local positions and rotations at pose ``qpos`` (nq,) [rad, m]."""
+        model, data = self.avatar.model, self._data
+        data.qpos[:] = np.asarray(qpos, dtype=np.float64)
+        mujoco.mj_kinematics(model, data)
+        out = []
+        relative = np.empty(4)
+        parent_inv = np.empty(4)
+        for bone, body_id, parent_id, parent_bone in self._bones:
+            mujoco.mju_negQuat(parent_inv, data.xquat[parent_id])
+            mujoco.mju_mulQuat(relative, parent_inv, data.xquat[body_id])
+            local = quat_mujoco_to_unity(relative)
+            local = _mul_xyzw(_mul_xyzw(_conj_xyzw(self._offset(parent_bone)), local), self._offset(bone))
+            local /= np.linalg.norm(local)
+            out.append(BonePose(bone, position_mujoco_to_unity(model.body_pos[body_id]), local))
+        return out
+
+    def blend_shapes(self, qpos: npt.ArrayLike, fap: FbaFrame | None = None) -> dict[str, float]:
+        """Blend shape values 0-1 at pose ``qpos``; visemes from ``fap``'s FAP 1 when it carries one."""
+        q = np.asarray(qpos, dtype=np.float64)
+        values = dict.fromkeys(BLEND_SHAPES, 0.0)
+        for name, joint in self._eyelids.items():
+            values[name] = float(np.clip(q[joint.qpos_index] / joint.range[1], 0.0, 1.0))
+        if fap is not None and fap.fap_mask is not None and fap.fap_mask[0]:
+            select1, select2, blend, _ = (int(v) for v in fap.viseme)  # type: ignore[union-attr]
+            weight1 = min(blend, 63) / 63.0
+            for select, weight in ((select1, weight1), (select2, 1.0 - weight1)):
+                if select in VISEME_VOWELS:
+                    values[VISEME_VOWELS[select]] += weight
+        else:
+            values["A"] = float(np.clip(q[self._jaw.qpos_index] / self._jaw.range[1], 0.0, 1.0))
+        return {k: float(np.clip(v, 0.0, 1.0)) for k, v in values.items()}
+
+    def bundle(
+        self, qpos: npt.ArrayLike, *, fap: FbaFrame | None = None, time_s: float = 0.0
+    ) -> osc_bundle.OscBundle:
+        """One frame's OSC bundle (``.dgram``: bytes): root, bones, blend shapes, apply, OK, time."""
+        builder = osc_bundle_builder.OscBundleBuilder(osc_bundle_builder.IMMEDIATELY)
+        bones = self.bones(qpos)
+        hips = bones[0]
+        builder.add_content(_message("/VMC/Ext/Root/Pos", ["root", *hips.position, *_IDENTITY_XYZW]))
+        for bone in bones:
+            position = np.zeros(3) if bone.name == "Hips" else bone.position
+            builder.add_content(_message("/VMC/Ext/Bone/Pos", [bone.name, *position, *bone.rotation_xyzw]))
+        for name, value in self.blend_shapes(qpos, fap).items():
+            builder.add_content(_message("/VMC/Ext/Blend/Val", [name, value]))
+        builder.add_content(_message("/VMC/Ext/Blend/Apply", []))
+        builder.add_content(_message("/VMC/Ext/OK", [1]))
+        builder.add_content(_message("/VMC/Ext/T", [float(time_s)]))
+        return builder.build()
+
+
+def _message(address: str, args: list[object]) -> osc_message.OscMessage:
+    builder = osc_message_builder.OscMessageBuilder(address=address)
+    for arg in args:
+        if isinstance(arg, str):
+            builder.add_arg(arg, osc_message_builder.OscMessageBuilder.ARG_TYPE_STRING)
+        elif isinstance(arg, int):
+            builder.add_arg(arg, osc_message_builder.OscMessageBuilder.ARG_TYPE_INT)
+        else:
+            builder.add_arg(float(arg), osc_message_builder.OscMessageBuilder.ARG_TYPE_FLOAT)  # type: ignore[arg-type]
+    return builder.build()
+
+
+class VmcSender:
+    """Sends one VMC bundle per frame to ``host:port`` (commonly 39539, a Marionette).
+
+    Args:
+        host: destination address.
+        port: destination port.
+        avatar: the loaded avatar.
+        tpose: see :class:`VmcPoser`.
+    """
+
+    def __init__(self, host: str, port: int, avatar: Avatar, *, tpose: bool = True) -> None:
+        self.poser = VmcPoser(avatar, tpose=tpose)
+        try:
+            self._client = udp_client.SimpleUDPClient(host, int(port))
+        except (OSError, ValueError) as err:
+            raise VmcError(f"cannot open a UDP client to {host}:{port}: {err}") from err
+        self.address = (host, int(port))
+        self.bytes_sent = 0
+        self.bundles_sent = 0
+
+    def send(self, qpos: npt.ArrayLike, *, fap: FbaFrame | None = None, time_s: float = 0.0) -> int:
+        """Send the frame at pose ``qpos``; returns the bundle size [bytes]."""
+        bundle = self.poser.bundle(qpos, fap=fap, time_s=time_s)
+        try:
+            self._client.send(bundle)
+        except OSError as err:
+            raise VmcError(f"cannot send VMC to {self.address[0]}:{self.address[1]}: {err}") from err
+        self.bytes_sent += bundle.size
+        self.bundles_sent += 1
+        return bundle.size
+
+    def close(self) -> None:
+        """Close the socket."""
+        self._client._sock.close()  # SimpleUDPClient has no close()

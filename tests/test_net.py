@@ -1,0 +1,369 @@
+"""Tests of retarget.net: the FBA packet codec, UDP sender/receiver, VMC output, bandwidth."""
+
+from __future__ import annotations
+
+import random
+import socket
+import threading
+import time
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from retarget.fba import read_fba
+from retarget.fba.io import FbaAnimation
+from retarget.fba.tables import NUM_BAPS, NUM_FAPS
+from retarget.net.codec import (
+    BAP_QUANT_STEP,
+    FAP_QUANT_STEP,
+    FbaDecoder,
+    FbaEncoder,
+    FbaFrame,
+    MissingReferenceError,
+    PacketError,
+    frames_from_animations,
+)
+from retarget.net.udp import FbaReceiver, FbaSender, StreamError
+
+LOOPBACK = "127.0.0.1"
+POLL_S = 0.05
+#: Memory growth allowed over a long run of the receiver [bytes].
+MEMORY_BOUND_BYTES = 200_000
+ANGLE_TOL_DEG = 1e-6
+
+
+def _synthetic(n: int = 60, seed: int = 0) -> tuple[FbaAnimation, FbaAnimation]:
+    rng = np.random.default_rng(seed)
+    t = np.arange(n)[:, None]
+    bap_mask = np.zeros((n, NUM_BAPS), bool)
+    bap_mask[:, [0, 1, 2, 11, 12, 186, 200, 294]] = True
+    bap_mask[n // 2 :, 40:44] = True  # the mask changes mid-clip
+    bap_values = np.rint(20000 * np.sin(0.1 * t + rng.uniform(0, 6, NUM_BAPS))).astype(np.int64) * bap_mask
+    fap_mask = np.zeros((n, NUM_FAPS), bool)
+    fap_mask[:, [0, 1, 2, 3, 18, 19, 47, 48]] = True
+    fap_values = np.rint(300 * np.sin(0.2 * t + rng.uniform(0, 6, NUM_FAPS))).astype(np.int64) * fap_mask
+    viseme = np.stack([t[:, 0] % 15, (t[:, 0] + 3) % 15, t[:, 0] % 64, t[:, 0] % 2], axis=1)
+    expression = np.stack(
+        [t[:, 0] % 7, t[:, 0] % 64, (t[:, 0] + 1) % 7, 63 - t[:, 0] % 64, 0 * t[:, 0], t[:, 0] % 2], 1
+    )
+    bap = FbaAnimation(kind="bap", version="3.2", name="syn", fps=25, values=bap_values, mask=bap_mask)
+    fap = FbaAnimation(
+        kind="fap", version="2.1", name="syn", fps=25, values=fap_values, mask=fap_mask,
+        viseme=viseme, expression=expression,
+    )  # fmt: skip
+    return bap, fap
+
+
+def _assert_close(out: FbaFrame, given: FbaFrame, scale: int = 1) -> None:
+    for kind, step in (("bap", BAP_QUANT_STEP), ("fap", FAP_QUANT_STEP)):
+        v_in, v_out = getattr(given, f"{kind}_values"), getattr(out, f"{kind}_values")
+        if v_in is None:
+            assert v_out is None
+            continue
+        np.testing.assert_array_equal(getattr(out, f"{kind}_mask"), getattr(given, f"{kind}_mask"))
+        err = np.abs(v_out - v_in)
+        assert np.all(err <= step * scale / 2), f"{kind} error {err.max()} beyond half a quant step"
+        exact = step * scale == 1
+        np.testing.assert_array_equal(v_out[exact], v_in[exact])
+    if given.fap_values is not None:
+        mask = given.fap_mask
+        if mask[0]:
+            np.testing.assert_array_equal(out.viseme, given.viseme)
+        if mask[1]:
+            np.testing.assert_array_equal(out.expression, given.expression)
+
+
+# ---------------------------------------------------------------- codec
+
+
+@pytest.mark.parametrize("scale", [1, 5])
+def test_codec_round_trip_synthetic(scale: int) -> None:
+    bap, fap = _synthetic()
+    encoder, decoder = FbaEncoder(intra_interval=10, quant_scale=scale), FbaDecoder()
+    intra = 0
+    for frame in frames_from_animations(bap, fap):
+        out = decoder.decode(encoder.encode(frame))
+        intra += out.intra
+        _assert_close(out, frame, scale)
+    assert intra == 6
+
+
+def test_codec_round_trip_real_files(shared_data) -> None:
+    paths = [
+        shared_data / "video" / "comprendpas.bap",
+        *sorted((shared_data / "fba" / "xface").glob("*.fap"))[:3],
+    ]
+    paths += sorted((shared_data / "fba" / "vreng" / "bap_2020").glob("*.bap"))[:2]
+    for path in paths:
+        anim = read_fba(path)
+        encoder, decoder = FbaEncoder(), FbaDecoder()
+        frames = list(frames_from_animations(**{anim.kind: anim}))
+        for frame in frames:
+            packet = encoder.encode(frame)
+            assert len(packet) <= 1400
+            _assert_close(decoder.decode(packet), frame)
+
+
+def test_predictive_frame_without_reference_is_skipped_until_intra() -> None:
+    bap, fap = _synthetic(30)
+    encoder, decoder = FbaEncoder(intra_interval=10), FbaDecoder()
+    packets = [encoder.encode(f) for f in frames_from_animations(bap, fap)]
+    decoder.decode(packets[0])
+    for k in range(2, 10):  # frame 1 lost
+        with pytest.raises(MissingReferenceError, match="waiting for an intra frame"):
+            decoder.decode(packets[k])
+    assert decoder.decode(packets[10]).intra
+
+
+@pytest.mark.parametrize(
+    ("mutate", "reason"),
+    [
+        (lambda p: p[:10], "truncated"),
+        (lambda p: b"", "truncated"),
+        (lambda p: p + bytes(2000), "oversized"),
+        (lambda p: b"\x00\x00" + p[2:], "bad_magic"),
+        (lambda p: p[:20] + bytes([p[20] ^ 0x40]) + p[21:], "bad_crc"),
+        (lambda p: p[:-5] + p[-4:], "bad_crc"),
+    ],
+)
+def test_malformed_packets_raise_packet_error(mutate, reason) -> None:
+    bap, fap = _synthetic(2)
+    packet = FbaEncoder().encode(next(frames_from_animations(bap, fap)))
+    with pytest.raises(PacketError, match=reason):
+        FbaDecoder().decode(mutate(packet))
+
+
+def test_bad_version_with_valid_crc_is_rejected() -> None:
+    import struct
+    import zlib
+
+    bap, fap = _synthetic(2)
+    packet = bytearray(FbaEncoder().encode(next(frames_from_animations(bap, fap))))
+    packet[2] = (2 << 4) | (packet[2] & 0xF)
+    packet[-4:] = struct.pack(">I", zlib.crc32(bytes(packet[:-4])))
+    with pytest.raises(PacketError, match="bad_version"):
+        FbaDecoder().decode(bytes(packet))
+
+
+def test_random_garbage_with_valid_crc_never_escapes_as_other_errors() -> None:
+    import struct
+    import zlib
+
+    rng = random.Random(7)
+    bap, fap = _synthetic(3)
+    good = FbaEncoder().encode(next(frames_from_animations(bap, fap)))
+    for _ in range(2000):
+        body = bytearray(good[:-4])
+        for _ in range(rng.randint(1, 6)):
+            body[rng.randrange(4, len(body))] = rng.randrange(256)
+        body = body[: rng.randint(13, len(body))]
+        try:
+            FbaDecoder().decode(bytes(body) + struct.pack(">I", zlib.crc32(bytes(body))))
+        except PacketError:
+            pass
+
+
+# ---------------------------------------------------------------- UDP
+
+
+def _drain(receiver: FbaReceiver, want: int, deadline_s: float = 5.0) -> list[FbaFrame]:
+    frames: list[FbaFrame] = []
+    end = time.monotonic() + deadline_s
+    while len(frames) < want and time.monotonic() < end:
+        frames += receiver.poll(POLL_S)
+    return frames + receiver.flush()
+
+
+def test_receiver_refuses_remote_bind_without_flag() -> None:
+    with pytest.raises(StreamError, match="allow_remote"):
+        FbaReceiver("0.0.0.0", 0)
+
+
+def test_loopback_end_to_end_no_loss() -> None:
+    bap, fap = _synthetic(80)
+    given = list(frames_from_animations(bap, fap))
+    with (
+        FbaReceiver(LOOPBACK, 0) as receiver,
+        FbaSender(LOOPBACK, receiver.port, intra_interval=20) as sender,
+    ):
+        out: list[FbaFrame] = []
+        for frame in given:
+            sender.send(frame)
+            out += receiver.poll(0.0)
+        out += _drain(receiver, len(given) - len(out))
+    assert len(out) == len(given)
+    for o, g in zip(out, given, strict=True):
+        _assert_close(o, g)
+    assert receiver.stats.lost == 0 and receiver.stats.dropped_total == 0
+    assert receiver.stats.decoded == len(given)
+
+
+def test_lossy_reordered_duplicated_garbage_stream() -> None:
+    rng = random.Random(1234)
+    bap, fap = _synthetic(300)
+    given = list(frames_from_animations(bap, fap))
+    encoder = FbaEncoder(intra_interval=5)
+    packets = [(k, encoder.encode(f)) for k, f in enumerate(given)]
+    kept = [p for p in packets if rng.random() >= 0.10]
+    n_lost = len(packets) - len(kept)
+    for i in range(0, len(kept) - 1, 7):  # swap neighbours: reordering
+        kept[i], kept[i + 1] = kept[i + 1], kept[i]
+    schedule: list[tuple[int, bytes]] = []
+    n_dup = n_garbage = 0
+    for item in kept:
+        schedule.append(item)
+        if rng.random() < 0.05:
+            schedule.append(item)
+            n_dup += 1
+        if rng.random() < 0.05:
+            schedule.append((-1, bytes(rng.randrange(256) for _ in range(rng.randint(0, 60)))))
+            n_garbage += 1
+    with (
+        FbaReceiver(LOOPBACK, 0, buffer_frames=4, max_delay_s=1.0) as receiver,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
+    ):
+        out: list[FbaFrame] = []
+        for i, (_, packet) in enumerate(schedule):
+            sock.sendto(packet, (LOOPBACK, receiver.port))
+            if i % 10 == 0:
+                out += receiver.poll(0.01)
+        out += _drain(receiver, 10**9, deadline_s=0.5)
+    stats = receiver.stats
+    seqs = [f.seq for f in out]
+    assert seqs == sorted(seqs), "receiver went backwards"
+    assert len(set(seqs)) == len(seqs)
+    for frame in out:
+        _assert_close(frame, given[frame.seq])
+    assert stats.duplicates == n_dup
+    assert stats.dropped["duplicate"] == n_dup
+    assert stats.dropped["bad_magic"] + stats.dropped["truncated"] + stats.dropped["bad_crc"] == n_garbage
+    assert stats.lost == n_lost
+    assert stats.reordered >= len(kept) // 7 - 1
+    assert stats.received == len(schedule)
+    assert 0 < len(out) < len(given)
+
+
+def test_sender_restart_is_followed() -> None:
+    bap, fap = _synthetic(40)
+    given = list(frames_from_animations(bap, fap))
+    with FbaReceiver(LOOPBACK, 0, max_delay_s=0.0) as receiver:
+        out: list[FbaFrame] = []
+        for stream_id, first in ((10, 0), (11, 0)):
+            with FbaSender(LOOPBACK, receiver.port, stream_id=stream_id) as sender:
+                sender.encoder.seq = first
+                for frame in given[:20]:
+                    sender.send(frame)
+                    out += receiver.poll(0.0)
+            out += _drain(receiver, 20 * (stream_id - 9) - len(out))
+    assert receiver.stats.restarts == 1
+    assert [f.stream_id for f in out] == [10] * 20 + [11] * 20
+    for o, g in zip(out, given[:20] * 2, strict=True):
+        _assert_close(o, g)
+
+
+def test_memory_bounded_over_long_run() -> None:
+    bap, fap = _synthetic(50)
+    frames = list(frames_from_animations(bap, fap))
+    encoder = FbaEncoder(intra_interval=10)
+    packets = [encoder.encode(frames[k % 50]) for k in range(200)]
+    rng = random.Random(3)
+    with (
+        FbaReceiver(LOOPBACK, 0, buffer_frames=8, max_delay_s=0.0) as receiver,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
+    ):
+        seq_encoder = FbaEncoder(intra_interval=10, stream_id=5)
+
+        def burst(n: int) -> None:
+            for _ in range(n):
+                packet = seq_encoder.encode(frames[rng.randrange(50)])
+                if rng.random() < 0.1:
+                    continue
+                sock.sendto(packet if rng.random() > 0.05 else packet[:9], (LOOPBACK, receiver.port))
+            receiver.poll(0.0)
+
+        for _ in range(20):
+            burst(100)
+        tracemalloc.start()
+        before = tracemalloc.take_snapshot()
+        decoded_before = receiver.stats.decoded
+        for _ in range(180):
+            burst(100)
+        after = tracemalloc.take_snapshot()
+        tracemalloc.stop()
+        growth = sum(s.size_diff for s in after.compare_to(before, "filename"))
+        assert len(receiver._slots) == 8
+        assert receiver.stats.received > 15_000 and receiver.stats.decoded > decoded_before
+        assert growth < MEMORY_BOUND_BYTES
+    del packets
+
+
+def test_poll_never_raises_on_bad_datagrams() -> None:
+    rng = random.Random(5)
+    with FbaReceiver(LOOPBACK, 0) as receiver, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        bap, fap = _synthetic(3)
+        good = FbaEncoder().encode(next(frames_from_animations(bap, fap)))
+        for n in (0, 1, 12, 17, 1401, 9000):
+            sock.sendto(bytes(rng.randrange(256) for _ in range(n)), (LOOPBACK, receiver.port))
+        sock.sendto(good + bytes(1500), (LOOPBACK, receiver.port))
+        sock.sendto(good[:-1], (LOOPBACK, receiver.port))
+        sock.sendto(good, (LOOPBACK, receiver.port))
+        frames = _drain(receiver, 1)
+    assert len(frames) == 1
+    assert receiver.stats.received == 9
+    assert receiver.stats.dropped["oversized"] == 3
+    assert receiver.stats.dropped_total == 8
+
+
+# ---------------------------------------------------------------- VMC
+
+
+def test_vmc_over_osc() -> None:
+    from pythonosc import dispatcher, osc_server
+
+    from retarget.avatar import load_avatar
+    from retarget.net.vmc import UNITY_HUMAN_BONES, VmcSender
+
+    avatar = load_avatar()
+    received: list[tuple] = []
+    disp = dispatcher.Dispatcher()
+    disp.set_default_handler(lambda address, *args: received.append((address, *args)))
+    server = osc_server.ThreadingOSCUDPServer((LOOPBACK, 0), disp)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        sender = VmcSender(LOOPBACK, server.server_address[1], avatar)
+        eyelid = avatar.joint("close_t_r_eyelid")
+        blinks = [0.0, 0.5, 1.0]
+        for k, blink in enumerate(blinks):
+            q = avatar.rest_qpos
+            q[avatar.joint("r_elbow_flexion").qpos_index] = np.pi / 2
+            q[eyelid.qpos_index] = blink * eyelid.range[1]
+            sender.send(q, time_s=k / 25)
+        sender.close()
+        end = time.monotonic() + 3.0
+        while sum(m[0] == "/VMC/Ext/T" for m in received) < len(blinks) and time.monotonic() < end:
+            time.sleep(0.01)
+    finally:
+        server.shutdown()
+        server.server_close()
+    addresses = {m[0] for m in received}
+    assert {
+        "/VMC/Ext/Root/Pos",
+        "/VMC/Ext/Bone/Pos",
+        "/VMC/Ext/Blend/Val",
+        "/VMC/Ext/Blend/Apply",
+    } <= addresses
+    assert {"/VMC/Ext/OK", "/VMC/Ext/T"} <= addresses
+    bones = [m for m in received if m[0] == "/VMC/Ext/Bone/Pos"]
+    for bone in bones:
+        assert bone[1] in UNITY_HUMAN_BONES
+        assert np.linalg.norm(bone[5:9]) == pytest.approx(1.0, abs=1e-6)
+    elbow = next(b for b in bones if b[1] == "RightLowerArm")
+    x, y, z, w = elbow[5:9]
+    angle_deg = np.degrees(2 * np.arccos(abs(w)))
+    assert angle_deg == pytest.approx(90.0, abs=1e-4)
+    axis = np.sign(w) * np.array([x, y, z]) / np.linalg.norm([x, y, z])
+    np.testing.assert_allclose(axis, [0, -1, 0], atol=1e-6)  # forearm swings forward (+Z) from T-pose
+    blink_r = [m[2] for m in received if m[0] == "/VMC/Ext/Blend/Val" and m[1] == "Blink_R"]
+    np.testing.assert_allclose(blink_r, blinks, atol=1e-6)

@@ -1,0 +1,89 @@
+"""``retarget send`` to ``retarget receive`` on loopback: only animation parameters travel."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+
+import numpy as np
+import pytest
+
+from retarget.avatar import load_avatar
+from retarget.exceptions import RetargetError
+from retarget.fba import BAPS, read_bap
+from retarget.run import run
+from retarget.streaming import FrameStreamer, parse_address, receive
+
+
+def test_sent_and_received_animation_agree_within_the_quantisation_step(tmp_path, shared_data):
+    avatar = load_avatar()
+    ready = threading.Event()
+    port: list[int] = []
+    outcome: dict = {}
+
+    def listen() -> None:
+        outcome["result"] = receive(
+            ("127.0.0.1", 0),
+            tmp_path / "received",
+            idle_timeout_s=1.5,
+            render=False,
+            on_ready=lambda p: (port.append(p), ready.set()),
+        )
+
+    thread = threading.Thread(target=listen, daemon=True)
+    thread.start()
+    assert ready.wait(10)
+    streamer = FrameStreamer(avatar, ("127.0.0.1", port[0]), None)
+    try:
+        sent = run(
+            shared_data / "video/head_nodding.mp4",
+            tmp_path / "sent",
+            render=False,
+            max_frames=120,
+            on_frame=streamer,
+        )
+    finally:
+        streamer.close()
+    thread.join(30)
+    result = outcome["result"]
+    assert result.frames == sent.frames == 120 and result.stats.lost == 0
+    ours = read_bap(tmp_path / "sent" / "animation.bap")
+    theirs = read_bap(tmp_path / "received" / "animation.bap")
+    step = np.array([b.quant_step for b in BAPS], dtype=float)
+    animated = ours.mask[0]
+    assert np.all(np.abs(ours.values - theirs.values)[:, animated] <= step[animated])
+    bits_per_s = streamer.bytes * 8 / (sent.frames / sent.fps)
+    assert bits_per_s < 50_000  # orders of magnitude below video (see scripts/bench_bandwidth.py)
+
+
+def test_addresses_are_checked():
+    assert parse_address(":9000") == ("127.0.0.1", 9000)
+    with pytest.raises(RetargetError, match="HOST:PORT"):
+        parse_address("localhost")
+
+
+def test_receive_refuses_a_remote_bind_without_the_flag(tmp_path):
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "retarget",
+            "receive",
+            "--listen",
+            "0.0.0.0:0",
+            "--duration",
+            "0.1",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+        check=False,
+    )
+    assert result.returncode != 0 and "Traceback" not in result.stderr
+    assert "allow" in result.stderr.splitlines()[-1].lower()
