@@ -278,21 +278,30 @@ class Region:
         big = np.repeat(np.repeat(self.mask, self.stride, axis=0), self.stride, axis=1)
         return np.ascontiguousarray(big[: self.roi.height, : self.roi.width])
 
-    def points(self, max_points: int = 1500) -> npt.NDArray[np.float64]:
-        """(n, 2) pixel centres (x, y) [px] of the region on a regular grid of at most ~max_points.
+    def coords(self, max_points: int = 1500) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Pixel centres (x, y) [px] of the region on a regular grid of at most ~max_points.
 
         The mask is sampled again at the middle cell of every ``k`` x ``k`` block (``k`` chosen
         from the area), which keeps the cost bounded for large regions (whole arms, huge frames) at
         a sub-pixel cost in accuracy and without a shift of the centroid.
+
+        Returns:
+            (xs, ys): two (n,) arrays [px].
         """
         cells = self.area_px / (self.stride * self.stride)
         k = max(1, int(np.sqrt(cells / max(max_points, 1))))
         off = k // 2
         ys, xs = np.nonzero(self.mask[off::k, off::k])
-        s = self.stride
-        return np.column_stack(((xs * k + off) * s + self.roi.x0, (ys * k + off) * s + self.roi.y0)).astype(
-            np.float64
-        )
+        s = k * self.stride
+        o = off * self.stride
+        x = xs.astype(np.float64) * s + (self.roi.x0 + o)
+        y = ys.astype(np.float64) * s + (self.roi.y0 + o)
+        return x, y
+
+    def points(self, max_points: int = 1500) -> npt.NDArray[np.float64]:
+        """(n, 2) pixel centres (x, y) [px] of the region on a regular grid (see :meth:`coords`)."""
+        xs, ys = self.coords(max_points)
+        return np.column_stack((xs, ys))
 
 
 def grow_region(

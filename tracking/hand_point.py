@@ -27,6 +27,7 @@ centroid of the arm's last ``CUT_SLICE`` hand lengths inside the frame, the visi
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -89,13 +90,45 @@ class HandPart(NamedTuple):
     root: tuple[float, float] = (float("nan"), float("nan"))
 
 
-def _sq_dist(points: npt.NDArray[np.float64], p: npt.ArrayLike) -> npt.NDArray[np.float64]:
-    d = points - np.asarray(p, np.float64)
-    return np.einsum("ij,ij->i", d, d)
+def _known(p: tuple[float, float]) -> bool:
+    return math.isfinite(p[0]) and math.isfinite(p[1])
 
 
-def _known(p: tuple[float, float] | None) -> bool:
-    return p is not None and bool(np.all(np.isfinite(p)))
+def _farthest(
+    xs: npt.NDArray[np.float64], ys: npt.NDArray[np.float64], x: float, y: float
+) -> tuple[int, npt.NDArray[np.float64]]:
+    """Index of the point farthest from (x, y) and all squared distances [px^2]."""
+    d = (xs - x) ** 2 + (ys - y) ** 2
+    return int(np.argmax(d)), d
+
+
+def _ends(
+    xs: npt.NDArray[np.float64], ys: npt.NDArray[np.float64], centroid: tuple[float, float]
+) -> tuple[int, int, npt.NDArray[np.float64]]:
+    """The two ends of the longest chord (indices) and squared distances from the first [px^2]."""
+    i1, _ = _farthest(xs, ys, *centroid)
+    i2, d1 = _farthest(xs, ys, float(xs[i1]), float(ys[i1]))
+    return i1, i2, d1
+
+
+def _hand_first(
+    e1: tuple[float, float],
+    e2: tuple[float, float],
+    shoulder: tuple[float, float],
+    hand_length_px: float,
+    predicted: tuple[float, float] | None,
+    root: tuple[float, float] | None,
+) -> bool:
+    """True when ``e1`` is the hand end and ``e2`` the body end (rule 3 of the module)."""
+    if root is not None and _known(root):
+        d1, d2 = math.dist(e1, root), math.dist(e2, root)
+        if abs(d1 - d2) >= CLEAR_ROOT * hand_length_px:
+            return d1 > d2
+    if predicted is not None and _known(predicted):
+        d1, d2 = math.dist(e1, predicted), math.dist(e2, predicted)
+        if abs(d1 - d2) >= CLEAR_PREDICTION * hand_length_px:
+            return d1 < d2
+    return math.dist(e1, shoulder) >= math.dist(e2, shoulder)
 
 
 def hand_end(
@@ -118,30 +151,23 @@ def hand_end(
     Returns:
         (tip, root): the two ends (x, y) [px], the hand end first.
     """
-    e1 = points[np.argmax(_sq_dist(points, points.mean(axis=0)))]
-    e2 = points[np.argmax(_sq_dist(points, e1))]
-    if _known(root):
-        d1, d2 = (float(np.hypot(*(e - np.asarray(root)))) for e in (e1, e2))
-        if abs(d1 - d2) >= CLEAR_ROOT * hand_length_px:
-            return (e2, e1) if d1 < d2 else (e1, e2)
-    if _known(predicted):
-        d1, d2 = (float(np.hypot(*(e - np.asarray(predicted)))) for e in (e1, e2))
-        if abs(d1 - d2) >= CLEAR_PREDICTION * hand_length_px:
-            return (e1, e2) if d1 < d2 else (e2, e1)
-    s = np.asarray(shoulder, np.float64)
-    return (e1, e2) if np.sum((e1 - s) ** 2) >= np.sum((e2 - s) ** 2) else (e2, e1)
+    xs, ys = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
+    mean = (float(xs.mean()), float(ys.mean()))
+    i1, i2, _ = _ends(xs, ys, mean)
+    e1, e2 = points[i1], points[i2]
+    first = _hand_first((e1[0], e1[1]), (e2[0], e2[1]), shoulder, hand_length_px, predicted, root)
+    return (e1, e2) if first else (e2, e1)
 
 
-def _principal_axis(points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+def _principal_axis(xs: npt.NDArray[np.float64], ys: npt.NDArray[np.float64]) -> tuple[float, float]:
     """Unit vector along the larger principal axis of a point set (closed form for 2 x 2)."""
-    centred = points - points.mean(axis=0)
-    sxx, syy = np.einsum("ij,ij->j", centred, centred)
-    sxy = float(centred[:, 0] @ centred[:, 1])
-    angle = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-    return np.array([np.cos(angle), np.sin(angle)])
+    dx, dy = xs - xs.mean(), ys - ys.mean()
+    sxx, syy, sxy = float(dx @ dx), float(dy @ dy), float(dx @ dy)
+    angle = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+    return (math.cos(angle), math.sin(angle))
 
 
-def _on_border(p: npt.NDArray[np.float64], frame_size: tuple[int, int], margin: float) -> bool:
+def _on_border(p: tuple[float, float], frame_size: tuple[int, int], margin: float) -> bool:
     width, height = frame_size
     return bool(p[0] < margin or p[1] < margin or p[0] > width - 1 - margin or p[1] > height - 1 - margin)
 
@@ -162,7 +188,7 @@ def _wrist(along: npt.NDArray[np.float64], arm_end: float, hand_length_px: float
     half = max(2, int(round(WRIST_WINDOW * hand_length_px)))
     lo = int(WRIST_SEARCH[0] * hand_length_px)
     hi = int(min(WRIST_SEARCH[1] * hand_length_px, arm_end - WRIST_END_MARGIN * hand_length_px))
-    hi = min(hi, int(along.max()) - half)
+    hi = min(hi, int(np.max(along)) - half)
     if hi <= lo:
         return hand_length_px
     counts = np.bincount(along.astype(np.int64), minlength=hi + half + 1)
@@ -201,33 +227,41 @@ def hand_point(
     box = region.box
     if box.width**2 + box.height**2 <= hand_length_px**2:
         return HandPart(region.centroid, box, region.area_px)
-    points = region.points(max_points=MAX_POINTS)
-    if len(points) < 3:
+    xs, ys = region.coords(max_points=MAX_POINTS)
+    n = len(xs)
+    if n < 3:
         return HandPart(region.centroid, box, region.area_px)
-    tip, body = hand_end(points, shoulder, hand_length_px, predicted=predicted, root=root)
-    near = points[_sq_dist(points, tip) <= (AXIS_REACH * hand_length_px) ** 2]
-    axis = _principal_axis(near)
-    if axis @ (body - tip) < 0:
-        axis = -axis
-    along = (near - tip) @ axis
-    start = along.min()
+    i1, i2, d1 = _ends(xs, ys, region.centroid)
+    e1, e2 = (float(xs[i1]), float(ys[i1])), (float(xs[i2]), float(ys[i2]))
+    if _hand_first(e1, e2, shoulder, hand_length_px, predicted, root):
+        (tx, ty), body, d_tip = e1, e2, d1
+    else:
+        (tx, ty), body = e2, e1
+        d_tip = (xs - tx) ** 2 + (ys - ty) ** 2
+    near = d_tip <= (AXIS_REACH * hand_length_px) ** 2
+    nx, ny = xs[near], ys[near]
+    ax, ay = _principal_axis(nx, ny)
+    if ax * (body[0] - tx) + ay * (body[1] - ty) < 0:
+        ax, ay = -ax, -ay
+    along = (nx - tx) * ax + (ny - ty) * ay
+    start = float(along.min())
     along -= start
-    step = max(1.0, float(np.sqrt(region.area_px / len(points))))  # grid spacing of points()
-    length = hand_length_px
-    cut = frame_size is not None and _on_border(tip, frame_size, 2.0 + step)
-    if cut:
+    step = max(1.0, math.sqrt(region.area_px / n))  # grid spacing of coords()
+    if frame_size is not None and _on_border((tx, ty), frame_size, 2.0 + step):
         length = CUT_SLICE * hand_length_px
     else:
-        length = _wrist(along, float(np.max((points - tip) @ axis) - start), hand_length_px)
+        arm_end = (body[0] - tx) * ax + (body[1] - ty) * ay - start
+        length = _wrist(along, arm_end, hand_length_px)
     ramp = SOFT_EDGE * length
-    weight = np.clip((length + ramp / 2.0 - along) / ramp, 0.0, 1.0)
+    weight = np.clip((length + ramp / 2.0 - along) * (1.0 / ramp), 0.0, 1.0)
     inside = weight > 0
-    if inside.sum() == len(points):
+    count = int(np.count_nonzero(inside))
+    if count == n:
         return HandPart(region.centroid, box, region.area_px)
-    part, weight = near[inside], weight[inside]
-    lo = np.floor(part.min(axis=0)).astype(int)
-    hi = np.ceil(part.max(axis=0) + step).astype(int)
-    x, y = weight @ part / weight.sum()
-    area = float(region.area_px * weight.sum() / len(points))
-    hand_box = Box(int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1]))
-    return HandPart((float(x), float(y)), hand_box, area, (float(body[0]), float(body[1])))
+    px, py, weight = nx[inside], ny[inside], weight[inside]
+    total = float(weight.sum())
+    x, y = float(weight @ px) / total, float(weight @ py) / total
+    hand_box = Box(
+        math.floor(px.min()), math.floor(py.min()), math.ceil(px.max() + step), math.ceil(py.max() + step)
+    )
+    return HandPart((x, y), hand_box, region.area_px * total / n, body)
