@@ -97,7 +97,59 @@ class VideoSource(abc.ABC):
         self.close()
 
 
-class VideoFileSource(VideoSource):
+class _CaptureSource(VideoSource):
+    """What a file and a camera share: an open ``cv2.VideoCapture`` whose first frame was read."""
+
+    _default_fps = DEFAULT_FPS
+
+    def _start(self, cap: cv2.VideoCapture, first: npt.ArrayLike, what: object) -> None:
+        self._cap = cap
+        first = np.asarray(first, np.uint8)
+        self._pending: npt.NDArray[np.uint8] | None = first
+        fps = cap.get(cv2.CAP_PROP_FPS)
+        if not (math.isfinite(fps) and fps > 0):
+            logger.warning("%s gives no frame rate; assuming %s Hz", what, self._default_fps)
+            fps = self._default_fps
+        self._fps = float(fps)
+        self._size = (int(first.shape[1]), int(first.shape[0]))
+        self._index = 0
+
+    @property
+    def fps(self) -> float:
+        """Frame rate the capture reports [Hz] (a default when it reports none)."""
+        return self._fps
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) of the first frame [px]."""
+        return self._size
+
+    def _timestamp_s(self, index: int) -> float:
+        raise NotImplementedError
+
+    def read(self) -> Frame | None:
+        """The next frame, or None after the last one (or when the camera stops)."""
+        if self._cap is None:
+            return None
+        if self._pending is not None:
+            image, self._pending = self._pending, None
+        else:
+            ok, decoded = self._cap.read()
+            if not ok or decoded is None:
+                return None
+            image = np.asarray(decoded, np.uint8)
+        frame = Frame(self._index, self._timestamp_s(self._index), image)
+        self._index += 1
+        return frame
+
+    def close(self) -> None:
+        """Release the decoder or camera."""
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None  # type: ignore[assignment]
+
+
+class VideoFileSource(_CaptureSource):
     """A video file decoded by OpenCV's FFmpeg backend (MP4, AVI, MKV, MPEG-1/2 ``.mpg``, ...).
 
     Timestamps are ``index / fps``: container timestamps of old MPEG-1 files are unreliable.
@@ -132,49 +184,13 @@ class VideoFileSource(VideoSource):
         if not ok or first is None or first.ndim != 3:
             cap.release()
             raise VideoSourceError(self.path, "opened, but no frame could be decoded from it")
-        self._cap = cap
-        self._pending: npt.NDArray[np.uint8] | None = np.asarray(first, np.uint8)
-        fps = cap.get(cv2.CAP_PROP_FPS)
-        if not (math.isfinite(fps) and fps > 0):
-            logger.warning("%s gives no frame rate; assuming %s Hz", self.path, DEFAULT_FPS)
-            fps = DEFAULT_FPS
-        self._fps = float(fps)
-        self._size = (int(first.shape[1]), int(first.shape[0]))
-        self._index = 0
+        self._start(cap, first, self.path)
 
-    @property
-    def fps(self) -> float:
-        """Frame rate from the container [Hz] (25 when it has none)."""
-        return self._fps
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """(width, height) of the first frame [px]."""
-        return self._size
-
-    def read(self) -> Frame | None:
-        """The next decoded frame, or None after the last one."""
-        if self._cap is None:
-            return None
-        if self._pending is not None:
-            image, self._pending = self._pending, None
-        else:
-            ok, decoded = self._cap.read()
-            if not ok or decoded is None:
-                return None
-            image = np.asarray(decoded, np.uint8)
-        frame = Frame(self._index, self._index / self._fps, image)
-        self._index += 1
-        return frame
-
-    def close(self) -> None:
-        """Release the decoder."""
-        if self._cap is not None:
-            self._cap.release()
-            self._cap = None  # type: ignore[assignment]
+    def _timestamp_s(self, index: int) -> float:
+        return index / self._fps
 
 
-class CameraSource(VideoSource):
+class CameraSource(_CaptureSource):
     """A live camera by index (``/dev/video<index>`` on Linux).
 
     Timestamps are measured with a monotonic clock from the first frame.
@@ -188,6 +204,8 @@ class CameraSource(VideoSource):
     Raises:
         VideoSourceError: the camera cannot be opened or gives no frame.
     """
+
+    _default_fps = 30.0
 
     def __init__(
         self,
@@ -219,44 +237,11 @@ class CameraSource(VideoSource):
         if not ok or first is None:
             cap.release()
             raise VideoSourceError(self.index, "opened, but it delivers no frames")
-        self._cap = cap
-        self._pending: npt.NDArray[np.uint8] | None = np.asarray(first, np.uint8)
-        rate = cap.get(cv2.CAP_PROP_FPS)
-        self._fps = float(rate) if math.isfinite(rate) and rate > 0 else 30.0
-        self._size = (int(first.shape[1]), int(first.shape[0]))
+        self._start(cap, first, f"camera {self.index}")
         self._t0 = time.monotonic()
-        self._index = 0
 
-    @property
-    def fps(self) -> float:
-        """Frame rate the camera reports [Hz] (30 when it reports none)."""
-        return self._fps
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """(width, height) of the frames [px]."""
-        return self._size
-
-    def read(self) -> Frame | None:
-        """The next frame; None when the camera stops delivering."""
-        if self._cap is None:
-            return None
-        if self._pending is not None:
-            image, self._pending = self._pending, None
-        else:
-            ok, decoded = self._cap.read()
-            if not ok or decoded is None:
-                return None
-            image = np.asarray(decoded, np.uint8)
-        frame = Frame(self._index, time.monotonic() - self._t0, image)
-        self._index += 1
-        return frame
-
-    def close(self) -> None:
-        """Release the camera."""
-        if self._cap is not None:
-            self._cap.release()
-            self._cap = None  # type: ignore[assignment]
+    def _timestamp_s(self, index: int) -> float:
+        return time.monotonic() - self._t0
 
 
 def _natural_key(path: Path) -> list[object]:
