@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from retarget.atomic import write_text_atomic
 from retarget.avatar import Avatar, load_avatar
 from retarget.behaviours.gestures import Gesture
 from retarget.behaviours.idle import IdleSettings
@@ -433,16 +434,7 @@ def _summary(source, observations, pose_frames, pipeline, stage_ms, fps, render)
 
 
 def _write_json(path: Path, payload: dict) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(payload, f, indent=2)
-            f.write("\n")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_text_atomic(path, json.dumps(payload, indent=2) + "\n")
 
 
 def stderr_progress(label: str) -> Callable[[int, int | None], None]:

@@ -13,9 +13,8 @@ Used by the tracker's tests, the pipeline's tests and ``retarget demo``.
 from __future__ import annotations
 
 import csv
+import io
 import logging
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +23,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from retarget.atomic import write_text_atomic
 from retarget.avatar import HAND_POINT_SITES, Avatar, load_avatar
 from retarget.camera import Intrinsics, camera_from_pose
 from retarget.config import CameraConfig
@@ -243,17 +243,11 @@ def _neck_angles_deg(avatar: Avatar, qpos: npt.NDArray[np.float64]) -> tuple[flo
 
 def _write_rows(path: Path, rows: list[list[object]]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(GROUND_TRUTH_HEADER)
-            writer.writerows(rows)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(GROUND_TRUTH_HEADER)
+    writer.writerows(rows)
+    write_text_atomic(path, buffer.getvalue())
 
 
 def render_synthetic_operator(

@@ -45,7 +45,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,6 +52,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from retarget.atomic import write_text_atomic
 from retarget.avatar import Avatar
 from retarget.exceptions import AvatarError, BvhError
 
@@ -328,7 +328,7 @@ def write_bvh(
     lines = skeleton.hierarchy_lines()
     lines += ["MOTION", f"Frames: {frames.shape[0]}", f"Frame Time: {1.0 / fps:.10g}"]
     lines += [row_format.format(*row) for row in frames.tolist()]
-    path = _write_atomic(Path(path), "\n".join(lines) + "\n")
+    path = write_text_atomic(Path(path), "\n".join(lines) + "\n")
     logger.info("wrote %s: %d joints, %d frames at %g fps", path, len(skeleton.joints), frames.shape[0], fps)
     return path
 
@@ -517,19 +517,3 @@ def _geom_support(model: mujoco.MjModel, data: mujoco.MjData, geom: int, d: npt.
 
 def _numbers(values: npt.NDArray[np.float64], decimals: int) -> str:
     return " ".join(f"{v:.{decimals}f}" for v in np.round(values, decimals) + 0.0)
-
-
-def _write_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` to a temporary file beside ``path`` (mode 0644), then rename it over ``path``."""
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="ascii", newline="\n") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp_name, 0o644)
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-    return path

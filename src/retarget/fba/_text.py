@@ -20,13 +20,12 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 import re
-import tempfile
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from retarget.atomic import write_text_atomic
 from retarget.exceptions import FbaFormatError
 
 logger = logging.getLogger(__name__)
@@ -246,24 +245,9 @@ def header_text(version: str, name: str, fps: float, n_frames: int) -> str:
 
 
 def write_atomic(path: str | Path, lines: Iterable[str]) -> Path:
-    """Write ``lines`` (newline-terminated) to a temporary file beside ``path``, then rename.
-
-    A reader never sees a half-written file: until the rename, ``path`` is untouched.
+    """Write ``lines`` (newline-terminated) atomically (see :mod:`retarget.atomic`).
 
     Raises:
         OSError: the folder is not writable (the temporary file is removed).
     """
-    path = Path(path)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="ascii", newline="\n") as f:
-            for line in lines:
-                f.write(line)
-                f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-    return path
+    return write_text_atomic(path, "".join(f"{line}\n" for line in lines), encoding="ascii")
