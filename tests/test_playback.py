@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from retarget.avatar import load_avatar
+from retarget.avatar import HAND_GEOMS, load_avatar
 from retarget.fba import read_fba
 from retarget.fba.conversion import animation_to_poses
 
@@ -30,7 +30,7 @@ def _hand_gap(avatar, data) -> float:
     """Closest distance between the right and the left hand geoms [m] (negative: overlap)."""
     model = avatar.model
     fromto = np.zeros(6)
-    geoms = {s: [model.geom(f"{s}_{g}").id for g in ("palm", "fingers", "thumb")] for s in "rl"}
+    geoms = {s: [model.geom(f"{s}_{g}").id for g in HAND_GEOMS] for s in "rl"}
     return min(mujoco.mj_geomDistance(model, data, i, j, 1.0, fromto) for i in geoms["r"] for j in geoms["l"])
 
 

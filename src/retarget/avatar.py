@@ -27,6 +27,10 @@ HAND_SITES = {"right": "r_hand", "left": "l_hand"}
 #: The hands' centres of gravity as a camera sees them (palm and fingers): what IK drives, since
 #: it is what the tracker measures.
 HAND_POINT_SITES = {"right": "r_hand_centre", "left": "l_hand_centre"}
+#: Geoms of one hand (prefix ``r_``/``l_``): what a camera sees as the hand, without the forearm.
+HAND_GEOMS = ("palm", "fingers", "thumb")
+#: The face's skin geoms: what a skin tracker sees as the face (hair and eyes excluded).
+FACE_SKIN_GEOMS = ("head", "lower_face", "nose", "chin", "r_ear", "l_ear")
 
 
 @dataclass(frozen=True)

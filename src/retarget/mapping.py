@@ -30,14 +30,13 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from retarget.avatar import Avatar
+from retarget.avatar import FACE_SKIN_GEOMS, Avatar
 from retarget.camera import SimplifiedCamera, reproject_to_plane
 from retarget.config import CameraConfig, MappingConfig
 from retarget.exceptions import AvatarError
 
 logger = logging.getLogger(__name__)
 
-_FACE_GEOMS = ("head", "lower_face", "nose", "chin", "r_ear", "l_ear")
 
 #: W axes (X right/operator's left, Y down, Z away from the camera) -> avatar world (x left, y back, z up).
 W_TO_AVATAR = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
@@ -68,7 +67,7 @@ def _face_skin(avatar: Avatar) -> tuple[float, float, float, float, float]:
     cam = model.camera("operator").id
     axes = data.cam_xmat[cam].reshape(3, 3)  # columns: right, up, back
     origin = data.cam_xpos[cam].copy()
-    face = {model.geom(g).id for g in _FACE_GEOMS}
+    face = {model.geom(g).id for g in FACE_SKIN_GEOMS}
     eyes = 0.5 * (avatar.site_position(data, "r_pupil") + avatar.site_position(data, "l_pupil"))
     aim = eyes - origin
     aim /= np.linalg.norm(aim)

@@ -24,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from retarget.atomic import write_text_atomic
-from retarget.avatar import HAND_POINT_SITES, Avatar, load_avatar
+from retarget.avatar import FACE_SKIN_GEOMS, HAND_GEOMS, HAND_POINT_SITES, Avatar, load_avatar
 from retarget.camera import Intrinsics, camera_from_pose
 from retarget.config import CameraConfig
 from retarget.keyframes import Keyframe, sample_keyframes
@@ -61,8 +61,6 @@ centre of gravity measures; ``*_hand_w*`` = the hand-centre site in the MuJoCo w
 target); ``*_area_px`` = visible hand pixels (0: hidden); ``turn_deg``/``nick_deg`` = the neck's
 torsion/tilt (vc4 + skullbase) [deg], turn > 0 to the person's left, nick > 0 down."""
 
-_HAND_GEOMS = ("palm", "fingers", "thumb")
-_FACE_GEOMS = ("head", "lower_face", "nose", "chin", "r_ear", "l_ear")
 
 _WAVE: dict[str, float] = {"r_shoulder_flexion": 35, "r_shoulder_abduct": -70, "r_elbow_flexion": 110}
 # A seated operator's rest: forearms forward over the desk, hands in front of the belly.
@@ -274,8 +272,8 @@ def render_synthetic_operator(
     hidden.geomgroup[0] = 0  # the avatar's geoms; the backdrop is in group 1
     rows: list[list[object]] = []
     model = avatar.model
-    hand_ids = {side: np.array([model.geom(f"{side}_{g}").id for g in _HAND_GEOMS]) for side in ("r", "l")}
-    face_ids = np.array([model.geom(g).id for g in _FACE_GEOMS])
+    hand_ids = {side: np.array([model.geom(f"{side}_{g}").id for g in HAND_GEOMS]) for side in ("r", "l")}
+    face_ids = np.array([model.geom(g).id for g in FACE_SKIN_GEOMS])
     with AvatarRenderer(avatar.model, RenderSettings(width=width, height=height)) as renderer:
         with Mp4Writer(out / "operator.mp4", fps=fps, size=size) as writer:
             for k, (qpos, segment) in enumerate(zip(poses, segments, strict=True)):
