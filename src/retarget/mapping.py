@@ -173,6 +173,12 @@ class OperatorMapping:
         z = 0.0 if body else self._hand_plane_z
         return reproject_to_plane(self._P, centred, plane_z_w=z)
 
+    def observe(self, obs) -> None:  # noqa: ANN001 - a tracking.Observation
+        """Feed one frame's head (if the tracker has one) to the calibration."""
+        head = obs.head
+        if head.state.value != "lost":
+            self.observe_head(head.face_center_px, float(head.box.x1 - head.box.x0), float(obs.timestamp_s))
+
     def observe_head(self, face_px: npt.ArrayLike, head_width_px: float, t_s: float) -> None:
         """Feed a tracked face centre and head-box width [px] while calibrating.
 

@@ -110,9 +110,7 @@ class Pipeline:
         dt = 1.0 / 25.0 if self._last_t is None else max(t - self._last_t, 1e-3)
         self._last_t = t
         t0 = time.perf_counter()
-        head = obs.head
-        if head.state.value in _USABLE_STATES:
-            self.mapping.observe_head(head.face_center_px, float(head.box.x1 - head.box.x0), t)
+        self.mapping.observe(obs)
         targets: dict[str, npt.NDArray[np.float64] | None] = {}
         status: dict[str, str] = {}
         for side in SIDES:

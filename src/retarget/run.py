@@ -194,15 +194,16 @@ def run(
                 except TrackingError as err:
                     raise RetargetError(f"frame {frame.index}: {err}") from err
                 t2 = time.perf_counter()
-                pose = pipeline.process(obs)
+                pose = pipeline.process(obs)  # times its own stages (map_filter, ik, head)
                 observations.append(obs)
                 pose_frames.append(pose)
+                t_mix = time.perf_counter()
                 mixed = behaviours.mix(pose, obs)
                 mixed_poses.append(mixed)
                 if on_frame is not None:
                     on_frame(pose.time_s, mixed)
                 t3 = time.perf_counter()
-                stage_ms["behaviours"].append((t3 - t2) * 1e3 - pipeline_ms(pipeline))
+                stage_ms["behaviours"].append((t3 - t_mix) * 1e3)
                 if renderer is not None:
                     data.qpos[:] = mixed
                     mujoco.mj_kinematics(avatar.model, data)
@@ -258,11 +259,6 @@ def run(
     return RunResult(
         out_dir=out, frames=len(observations), fps=fps, poses=poses, pose_frames=pose_frames, summary=summary
     )
-
-
-def pipeline_ms(pipeline: Pipeline) -> float:
-    """The pipeline's own time for the last frame [ms] (map/filter, IK and head stages)."""
-    return sum(v[-1] for v in pipeline.timer.samples.values() if v)
 
 
 class BehaviourLayers:
@@ -328,12 +324,7 @@ def _calibrate(source: str | Path, config: RunConfig, avatar: Avatar, max_frames
                 if mapping is None:
                     height, width = frame.image.shape[:2]
                     mapping = OperatorMapping(avatar, config.camera, config.mapping, (width, height))
-                obs = tracker.process(frame.image, frame.timestamp_s)
-                head = obs.head
-                if head.state.value != "lost":
-                    mapping.observe_head(
-                        head.face_center_px, float(head.box.x1 - head.box.x0), frame.timestamp_s
-                    )
+                mapping.observe(tracker.process(frame.image, frame.timestamp_s))
     except TrackingError as err:
         raise RetargetError(str(err)) from err
     if mapping is None:
