@@ -82,20 +82,20 @@ class IdleBehaviour:
             t += gap
             self._blink_starts.append(t)
         self._scheduled_to = t
+        self._starts = np.array(self._blink_starts)
 
     def blink_starts(self, until_s: float) -> npt.NDArray[np.float64]:
         """Start times of the blinks before ``until_s`` [s]."""
         if until_s > self._scheduled_to:
             self._schedule(until_s)
-        starts = np.array(self._blink_starts)
-        return starts[starts < until_s]
+        return self._starts[self._starts < until_s].copy()
 
     def eyelid_closure(self, t_s: float) -> float:
         """Upper-eyelid closure at ``t_s`` [IRISD]: 0 open, 1024 fully closed."""
         if t_s > self._scheduled_to:
             self._schedule(t_s + 60.0)
         d = self.settings.blink_duration_s
-        starts = np.array(self._blink_starts)
+        starts = self._starts
         k = int(np.searchsorted(starts, t_s, side="right")) - 1
         if k < 0:
             return 0.0

@@ -81,9 +81,14 @@ class BehaviourMixer:
         self._face = face
         self._live_w = dict.fromkeys(PARTS, 0.0)
         self._gestures: list[_Triggered] = []
-        self._expression = (0, 0, 0, 0)
+        self._expression_target = np.zeros(NUM_FAPS)
+        self._expression_from = np.zeros(NUM_FAPS)  # the face an expression change ramps from
+        self._expression_since = -math.inf
         self._last_t: float | None = None
         self._fmap = fba_map(self.avatar)
+        # Face FAPs the mixer sets every frame; head rotation (48-50) stays with the head layers.
+        self._face_fap_mask = self._fmap.fap_mask.copy()
+        self._face_fap_mask[[47, 48, 49]] = False
         self._head = {
             axis: self.avatar.joint(f"skullbase_{axis}").qpos_index for axis in ("torsion", "tilt", "roll")
         }
@@ -97,13 +102,15 @@ class BehaviourMixer:
 
     def set_expression(self, select1: int, intensity1: int, select2: int = 0, intensity2: int = 0) -> None:
         """The FAP 2 expression mix from now on (0-6 codes, 0-63 intensities); ramps in."""
-        expression_faps(select1, intensity1, select2, intensity2)  # validates
-        self._expression_from = self._expression_faps_now()
-        self._expression = (select1, intensity1, select2, intensity2)
-        self._expression_since = self._last_t or 0.0
+        target = expression_faps(select1, intensity1, select2, intensity2)  # validates
+        now = 0.0 if self._last_t is None else self._last_t
+        self._expression_from = self._expression_shown(now)  # mid-ramp too: no jump
+        self._expression_target = target
+        self._expression_since = now
 
-    def _expression_faps_now(self) -> npt.NDArray[np.float64]:
-        return expression_faps(*self._expression)
+    def _expression_shown(self, t_s: float) -> npt.NDArray[np.float64]:
+        ramp = _smoothstep((t_s - self._expression_since) / self.blend_s)
+        return self._expression_from + ramp * (self._expression_target - self._expression_from)
 
     # -- composing ------------------------------------------------------------------------------
 
@@ -167,17 +174,10 @@ class BehaviourMixer:
         return q
 
     def _apply_face(self, q: npt.NDArray[np.float64], t_s: float, viseme_faps) -> None:  # noqa: ANN001
-        since = getattr(self, "_expression_since", 0.0)
-        ramp = _smoothstep((t_s - since) / self.blend_s) if hasattr(self, "_expression_from") else 1.0
-        faps = self._expression_faps_now()
-        if hasattr(self, "_expression_from"):
-            faps = self._expression_from + ramp * (faps - self._expression_from)
+        faps = self._expression_shown(t_s)
         if viseme_faps is not None:
             faps = faps + np.asarray(viseme_faps, dtype=np.float64)
         blink = self._idle.eyelid_closure(t_s)
         for index in self._eyelids:
             faps[index] = max(faps[index], blink)
-        mask = np.zeros(NUM_FAPS, dtype=bool)
-        mask[np.flatnonzero(self._fmap.fap_mask)] = True
-        mask[[47, 48, 49]] = False  # head rotation stays with the head layers
-        self._fmap.apply_faps(faps, mask, q, neck_from_baps=True)
+        self._fmap.apply_faps(faps, self._face_fap_mask, q, neck_from_baps=True)
