@@ -242,7 +242,7 @@ def test_behaviour_layers_show_in_the_written_animation(tmp_path, shared_data, a
         avatar,
         gestures=[(load_gesture("greeting", avatar=avatar), 2.0)],
         expression=parse_expression("joy:0.8"),
-        viseme_faps=speech.faps,
+        audio=shared_data / "fba/xface/sample.wav",  # aligned by the run at the clip's 29.97 fps
     )
     result = run(shared_data / "video/head_nodding.mp4", tmp_path, render=False, behaviour_layers=layers)
     fap = read_fap(tmp_path / "animation.fap")

@@ -12,7 +12,6 @@ import logging
 import os
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 
 # OpenCV and its FFmpeg print warnings of their own on a bad file or camera; the CLI reports the
 # problem itself, in one line. (-8 = AV_LOG_QUIET)
@@ -112,7 +111,7 @@ def _parse_gesture_at(text: str) -> tuple[str, float]:
         raise RetargetError(f"--gesture time must be seconds, e.g. greeting@2.0; got {text!r}") from err
 
 
-def _behaviour_layers(args: argparse.Namespace, fps_hint: float = 25.0):  # noqa: ANN202
+def _behaviour_layers(args: argparse.Namespace):  # noqa: ANN202
     from retarget.avatar import load_avatar
     from retarget.behaviours.expressions import parse_expression
     from retarget.behaviours.gestures import load_gesture
@@ -124,12 +123,7 @@ def _behaviour_layers(args: argparse.Namespace, fps_hint: float = 25.0):  # noqa
         name, at = _parse_gesture_at(text)
         gestures.append((load_gesture(name, avatar=avatar), at))
     expression = parse_expression(args.expression) if args.expression else None
-    viseme_faps = None
-    if args.audio:
-        from retarget.behaviours.visemes import visemes_from_wav
-
-        viseme_faps = visemes_from_wav(args.audio, fps=fps_hint).faps.astype(float)
-    return BehaviourLayers(avatar, gestures=gestures, expression=expression, viseme_faps=viseme_faps)
+    return BehaviourLayers(avatar, gestures=gestures, expression=expression, audio=args.audio)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -158,7 +152,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             config=config,
             max_frames=args.max_frames,
             render=not args.no_render,
-            behaviour_layers=_behaviour_layers(args, _source_fps(source)),
+            behaviour_layers=_behaviour_layers(args),
             on_frame=streamer,
             progress=None if live else stderr_progress("retarget " + args.command),
             live_report=(lambda line: print(line, file=sys.stderr)) if live else None,
@@ -203,18 +197,6 @@ def _cmd_receive(args: argparse.Namespace) -> int:
     return 0
 
 
-def _source_fps(source: str | int) -> float:
-    if isinstance(source, int):
-        return 25.0
-    from tracking import TrackingError, open_source
-
-    try:
-        with open_source(source) as src:
-            return float(src.fps) if src.fps and src.fps > 0 else 25.0
-    except TrackingError:
-        return 25.0  # run() reports the problem
-
-
 def _cmd_gestures(args: argparse.Namespace) -> int:
     from retarget.avatar import load_avatar
     from retarget.behaviours.gestures import builtin_gestures, load_gesture
@@ -228,14 +210,12 @@ def _cmd_gestures(args: argparse.Namespace) -> int:
 
 
 def _cmd_gesture(args: argparse.Namespace) -> int:
-    from retarget.behaviours.gestures import builtin_gestures
+    from retarget.avatar import load_avatar
+    from retarget.behaviours.gestures import load_gesture
     from retarget.playback import play
     from retarget.render import RenderSettings
 
-    shipped = builtin_gestures()
-    files = shipped.get(args.name) or [Path(args.name)]
-    if args.name not in shipped and not Path(args.name).is_file():
-        raise RetargetError(f"unknown gesture {args.name!r}; shipped gestures: {sorted(shipped)}")
+    files = load_gesture(args.name, avatar=load_avatar(), source_unit=args.source_unit).files
     result = play(
         files,
         out=args.out,

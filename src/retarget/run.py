@@ -35,9 +35,11 @@ import numpy.typing as npt
 
 from retarget.atomic import write_text_atomic
 from retarget.avatar import Avatar, load_avatar
+from retarget.behaviours.audio import read_wav
 from retarget.behaviours.gestures import Gesture
 from retarget.behaviours.idle import IdleSettings
 from retarget.behaviours.mixer import BehaviourMixer
+from retarget.behaviours.visemes import visemes_from_audio
 from retarget.config import RunConfig
 from retarget.exceptions import RetargetError
 from retarget.export import write_bvh
@@ -165,7 +167,8 @@ def run(
     fps = 25.0
     try:
         with src:
-            fps = float(src.fps) if src.fps and src.fps > 0 else 25.0
+            fps = float(src.fps)
+            behaviours.start(fps)
             total = None if live else getattr(src, "frame_count_hint", None)
             frames_iter = iter(src)
             while max_frames is None or len(observations) < max_frames:
@@ -269,6 +272,8 @@ class BehaviourLayers:
         gestures: (gesture, start time [s]) pairs.
         expression: FAP 2 codes (select, intensity 0-63), or ``None`` for neutral.
         viseme_faps: (n_frames, 68) mouth FAPs from speech, indexed by frame; ``None`` for none.
+        audio: a speech WAV instead of ``viseme_faps``: read now (a bad file fails before the
+            run), turned into visemes by :meth:`start` at the video's frame rate.
         seed: idle behaviour seed.
     """
 
@@ -279,6 +284,7 @@ class BehaviourLayers:
         gestures: Sequence[tuple[Gesture, float]] = (),
         expression: tuple[int, int] | None = None,
         viseme_faps: npt.NDArray[np.float64] | None = None,
+        audio: str | Path | None = None,
         seed: int = 0,
     ) -> None:
         self.mixer = BehaviourMixer(avatar, idle=IdleSettings(seed=seed))
@@ -287,7 +293,13 @@ class BehaviourLayers:
         if expression is not None:
             self.mixer.set_expression(*expression)
         self.viseme_faps = viseme_faps
+        self._audio = read_wav(audio) if audio is not None else None
         self._frame = 0
+
+    def start(self, fps: float) -> None:
+        """Called once the video's frame rate is known: align the speech with the frames."""
+        if self._audio is not None and self.viseme_faps is None:
+            self.viseme_faps = visemes_from_audio(self._audio, fps=fps).faps.astype(np.float64)
 
     def mix(self, pose: PoseFrame, obs) -> npt.NDArray[np.float64]:  # noqa: ANN001 - an Observation
         """The final pose of one frame."""
@@ -313,7 +325,7 @@ def _calibrate(source: str | Path, config: RunConfig, avatar: Avatar, max_frames
     mapping = None
     try:
         with open_source(source) as src:
-            fps = float(src.fps) if src.fps and src.fps > 0 else 25.0
+            fps = float(src.fps)
             limit = int(np.ceil(config.mapping.calibration_s * fps))
             if max_frames is not None:
                 limit = min(limit, max_frames)
