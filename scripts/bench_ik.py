@@ -26,6 +26,7 @@ import numpy as np  # noqa: E402
 
 from retarget.avatar import HAND_POINT_SITES, load_avatar  # noqa: E402
 from retarget.ik import HandIK  # noqa: E402
+from retarget.ik.model import ARM_GEOMS, BODY_GEOMS  # noqa: E402
 from retarget.render import AvatarRenderer, RenderSettings  # noqa: E402
 
 FPS = 25
@@ -83,8 +84,8 @@ class FullModelIK:
         ]
         posture = mink.PostureTask(model=model, cost=reference.settings.posture_cost)
         posture.set_target(avatar.keyframe("ready"))
-        arm = [f"{p}_{g}" for p in "rl" for g in ("forearm", "palm", "fingers")]
-        body = ["chest", "abdomen", "pelvis", "head", "lower_face", "neck"]
+        arm = [f"{p}_{g}" for p in "rl" for g in ARM_GEOMS]  # the same pairs as HandIK
+        body = list(BODY_GEOMS)
         self.limits = [
             mink.ConfigurationLimit(model=model),
             mink.VelocityLimit(
