@@ -105,7 +105,7 @@ def play(
     if bap is not None and source_unit is None:
         hint = vreng_degree_hint(bap)
         if hint:
-            notes.append(hint.replace("source_unit=", "--source-unit "))
+            notes.append(hint)
     settings = settings or RenderSettings()
     data = mujoco.MjData(avatar.model)
     png_path = Path(png_dir) if png_dir is not None else None

@@ -79,7 +79,7 @@ def vreng_degree_hint(anim: FbaAnimation) -> str:
     return (
         "VREng also wrote 296-flag 3.2 files in degrees*555.6; every rotation here fits that "
         f"reading (|value| <= {_VRENG_DEGREE_LIMIT}). If this file comes from VREng, read it "
-        f"with source_unit={BAP_UNIT_VRENG_DEGREES!r}"
+        f"with --source-unit {BAP_UNIT_VRENG_DEGREES!r} (source_unit={BAP_UNIT_VRENG_DEGREES!r} in Python)"
     )
 
 
