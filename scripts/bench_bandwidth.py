@@ -1,6 +1,9 @@
 """Bandwidth of the shared real clips: FBA stream vs VMC vs H.264 video, as a table.
 
-Usage: python scripts/bench_bandwidth.py [--data ../shared/data] [--quant-scale 1 4 8]
+Two tables: the stream ``retarget send`` sends (the pipeline run on real videos, BAP plus FAP at
+the video's frame rate, with speech for the lips on one), and the real FBA files of other tools.
+
+Usage: python scripts/bench_bandwidth.py [--data ../shared/data] [--quant-scale 1 8]
 """
 
 from __future__ import annotations
@@ -8,11 +11,21 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+import tempfile
 from pathlib import Path
 
 from retarget.avatar import load_avatar
 from retarget.fba import read_fba
 from retarget.net.bandwidth import fba_stream_rate, h264_rate, vmc_rate
+from retarget.net.codec import DEFAULT_INTRA_INTERVAL, DEFAULT_QUANT_SCALE
+from retarget.run import BehaviourLayers, run
+
+#: (video, speech WAV or None) run through the pipeline for the first table.
+PIPELINE_CLIPS = (
+    ("video/head_nodding.mp4", None),
+    ("video/comprendpas.mpg", None),
+    ("video/WolfgangLanger_Pexels.mp4", "speech/the_north_wind_and_the_sun.wav"),
+)
 
 TARGET_KBIT_S = 2.0
 
@@ -21,10 +34,15 @@ def main(argv: list[str] | None = None) -> int:
     """Print the table; returns 0."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data")
-    parser.add_argument("--quant-scale", type=int, nargs="+", default=[1, 8])
+    parser.add_argument("--quant-scale", type=int, nargs="+", default=[DEFAULT_QUANT_SCALE, 1])
     parser.add_argument("--vreng-clips", type=int, default=5, help="how many VREng bap_2020 clips")
     args = parser.parse_args(argv)
     avatar = load_avatar()
+    print(
+        f"FBA stream defaults: quantiser scale {DEFAULT_QUANT_SCALE}, an intra frame every "
+        f"{DEFAULT_INTRA_INTERVAL} frames; rates are UDP payload [kbit/s], target < {TARGET_KBIT_S}\n"
+    )
+    _pipeline_table(args.data, avatar, args.quant_scale)
     clips = [("comprendpas.bap", read_fba(args.data / "video" / "comprendpas.bap"), None)]
     for path in sorted((args.data / "fba" / "vreng" / "bap_2020").glob("*.bap"))[: args.vreng_clips]:
         clips.append((f"vreng/{path.name}", read_fba(path), None))
@@ -32,9 +50,9 @@ def main(argv: list[str] | None = None) -> int:
         clips.append((f"xface/{path.name}", None, read_fba(path)))
     scales = args.quant_scale
     head = f"{'clip':24s} {'fps':>5s} " + " ".join(f"{'FBA q' + str(s):>8s}" for s in scales)
-    print(head + f" {'FBA+UDP':>8s} {'VMC':>8s}   [kbit/s payload; FBA+UDP = q1 with IPv4/UDP headers]")
+    print(f"\nreal FBA files of other tools\n{head} {'FBA+UDP':>8s} {'VMC':>8s} [+UDP: with IPv4/UDP]")
     for name, bap, fap in clips:
-        fps = (bap or fap).fps
+        fps = (bap or fap).fps  # type: ignore[union-attr]
         rates = [fba_stream_rate(bap, fap, quant_scale=s) for s in scales]
         vmc = vmc_rate(avatar, bap, fap)
         cells = " ".join(f"{r.kbit_s:8.2f}" for r in rates)
@@ -51,12 +69,33 @@ def main(argv: list[str] | None = None) -> int:
         read_fba(args.data / "fba" / "xface" / "joy.fap"),
     )
     both = fba_stream_rate(dataclasses.replace(bap, fps=25.0), fap)
-    verdict = "met" if both.kbit_s < TARGET_KBIT_S else "NOT met"
     print(
-        f"BAP (comprendpas at 25 fps) + FAP (joy) in one stream: {both.kbit_s:.2f} kbit/s; "
-        f"target < {TARGET_KBIT_S} kbit/s {verdict}"
+        f"worst case: the mocap BAP file (15 fps) played at 25 fps + Xface joy (42 FAPs) in one stream: "
+        f"{both.kbit_s:.2f} kbit/s"
     )
     return 0
+
+
+def _pipeline_table(data: Path, avatar, scales: list[int]) -> None:  # noqa: ANN001 - an Avatar
+    head = f"{'pipeline stream (retarget send)':40s} {'fps':>5s} " + " ".join(
+        f"{'FBA q' + str(s):>8s}" for s in scales
+    )
+    print(head + f" {'verdict':>8s} {'VMC':>8s} {'H.264':>8s}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for k, (video, speech) in enumerate(PIPELINE_CLIPS):
+            if not (data / video).exists():
+                print(f"{video}: missing, skipped")
+                continue
+            layers = BehaviourLayers(avatar, audio=data / speech) if speech else None
+            out = run(data / video, Path(tmp) / str(k), render=False, avatar=avatar, behaviour_layers=layers)
+            bap, fap = read_fba(out.out_dir / "animation.bap"), read_fba(out.out_dir / "animation.fap")
+            rates = [fba_stream_rate(bap, fap, quant_scale=s) for s in scales]
+            verdict = "met" if rates[0].kbit_s < TARGET_KBIT_S else "NOT met"
+            name = Path(video).name + (" + speech" if speech else "")
+            cells = " ".join(f"{r.kbit_s:8.2f}" for r in rates)
+            vmc = vmc_rate(avatar, bap, fap).kbit_s
+            h264 = h264_rate(data / video).kbit_s
+            print(f"{name:40s} {bap.fps:5.1f} {cells} {verdict:>8s} {vmc:8.1f} {h264:8.1f}")
 
 
 if __name__ == "__main__":

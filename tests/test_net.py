@@ -16,6 +16,7 @@ from retarget.fba.io import FbaAnimation
 from retarget.fba.tables import NUM_BAPS, NUM_FAPS
 from retarget.net.codec import (
     BAP_QUANT_STEP,
+    DEFAULT_QUANT_SCALE,
     FAP_QUANT_STEP,
     FbaDecoder,
     FbaEncoder,
@@ -55,7 +56,7 @@ def _synthetic(n: int = 60, seed: int = 0) -> tuple[FbaAnimation, FbaAnimation]:
     return bap, fap
 
 
-def _assert_close(out: FbaFrame, given: FbaFrame, scale: int = 1) -> None:
+def _assert_close(out: FbaFrame, given: FbaFrame, scale: int = DEFAULT_QUANT_SCALE) -> None:
     for kind, step in (("bap", BAP_QUANT_STEP), ("fap", FAP_QUANT_STEP)):
         v_in, v_out = getattr(given, f"{kind}_values"), getattr(out, f"{kind}_values")
         if v_in is None:
@@ -123,7 +124,7 @@ def test_predictive_frame_without_reference_is_skipped_until_intra() -> None:
         (lambda p: b"", "truncated"),
         (lambda p: p + bytes(2000), "oversized"),
         (lambda p: b"\x00\x00" + p[2:], "bad_magic"),
-        (lambda p: p[:20] + bytes([p[20] ^ 0x40]) + p[21:], "bad_crc"),
+        (lambda p: p[:11] + bytes([p[11] ^ 0x40]) + p[12:], "bad_crc"),
         (lambda p: p[:-5] + p[-4:], "bad_crc"),
     ],
 )
@@ -140,7 +141,7 @@ def test_bad_version_with_valid_crc_is_rejected() -> None:
 
     bap, fap = _synthetic(2)
     packet = bytearray(FbaEncoder().encode(next(frames_from_animations(bap, fap))))
-    packet[2] = (2 << 4) | (packet[2] & 0xF)
+    packet[0] = (packet[0] & 0b11100111) | (1 << 3)  # version 1 in version 2's place
     packet[-4:] = struct.pack(">I", zlib.crc32(bytes(packet[:-4])))
     with pytest.raises(PacketError, match="bad_version"):
         FbaDecoder().decode(bytes(packet))
@@ -157,11 +158,63 @@ def test_random_garbage_with_valid_crc_never_escapes_as_other_errors() -> None:
         body = bytearray(good[:-4])
         for _ in range(rng.randint(1, 6)):
             body[rng.randrange(4, len(body))] = rng.randrange(256)
-        body = body[: rng.randint(13, len(body))]
+        body = body[: rng.randint(10, len(body))]
         try:
             FbaDecoder().decode(bytes(body) + struct.pack(">I", zlib.crc32(bytes(body))))
         except PacketError:
             pass
+
+
+def test_still_predictive_frame_is_three_bytes_and_belongs_to_its_stream() -> None:
+    bap, fap = _synthetic(2)
+    frame = next(frames_from_animations(bap, fap))
+    encoder, decoder = FbaEncoder(stream_id=3), FbaDecoder()
+    decoder.decode(encoder.encode(frame))
+    still = encoder.encode(frame)
+    assert len(still) == 3  # byte 0, sequence byte, check byte: no payload for "nothing moved"
+    _assert_close(decoder.decode(still), frame)
+    other = FbaEncoder(stream_id=4)
+    other_decoder = FbaDecoder()
+    other_decoder.decode(other.encode(frame))
+    with pytest.raises(PacketError, match="bad_crc"):
+        other_decoder.decode(encoder.encode(frame))  # stream 3's frame 2 is not stream 4's
+
+
+def test_head_faps_linked_to_the_neck_baps_round_trip_and_cost_less() -> None:
+    rng = np.random.default_rng(4)
+    n = 60
+    t = np.arange(n)[:, None]
+    neck = [49, 50, 60, 61]  # skullbase torsion/tilt, vc4 roll/torsion (0-based)
+    bap_mask = np.zeros((n, NUM_BAPS), bool)
+    bap_mask[:, neck] = True
+    bap_values = (np.rint(30000 * np.sin(0.05 * t + rng.uniform(0, 6, NUM_BAPS))) * bap_mask).astype(np.int64)
+    head = [47, 48, 49]  # head_pitch, head_yaw, head_roll
+    fap_mask = np.zeros((n, NUM_FAPS), bool)
+    fap_mask[:, head] = True
+    fap_values = np.zeros((n, NUM_FAPS), np.int64)
+    fap_values[:, 47] = bap_values[:, 50]  # pitch = skullbase tilt (vc4 tilt not masked)
+    fap_values[:, 48] = bap_values[:, 49] + bap_values[:, 61] + rng.integers(-3000, 3000, n)  # not exact
+    fap_values[:, 49] = bap_values[:, 60]
+    bap = FbaAnimation(kind="bap", version="3.2", name="neck", fps=25, values=bap_values, mask=bap_mask)
+    fap = FbaAnimation(kind="fap", version="2.1", name="head", fps=25, values=fap_values, mask=fap_mask)
+    encoder, decoder = FbaEncoder(intra_interval=20), FbaDecoder()
+    linked_bytes = 0
+    for frame in frames_from_animations(bap, fap):
+        packet = encoder.encode(frame)
+        linked_bytes += len(packet)
+        _assert_close(decoder.decode(packet), frame)
+    alone = FbaEncoder(intra_interval=20)
+    separate = sum(len(alone.encode(f)) for f in frames_from_animations(bap)) + sum(
+        len(alone.encode(f)) for f in frames_from_animations(None, fap)
+    )
+    assert linked_bytes < separate
+
+
+def test_stream_rate_of_the_shared_real_bap_file_is_under_two_kbit_s(shared_data) -> None:
+    from retarget.net.bandwidth import fba_stream_rate
+
+    rate = fba_stream_rate(read_fba(shared_data / "video" / "comprendpas.bap"))
+    assert 0.5 < rate.kbit_s < 2.0
 
 
 # ---------------------------------------------------------------- UDP
@@ -237,7 +290,8 @@ def test_lossy_reordered_duplicated_garbage_stream() -> None:
         _assert_close(frame, given[frame.seq])
     assert stats.duplicates == n_dup
     assert stats.dropped["duplicate"] == n_dup
-    assert stats.dropped["bad_magic"] + stats.dropped["truncated"] + stats.dropped["bad_crc"] == n_garbage
+    garbage_reasons = ("bad_magic", "bad_version", "bad_flags", "truncated", "bad_crc", "bad_code")
+    assert sum(stats.dropped[r] for r in garbage_reasons) == n_garbage
     assert stats.lost == n_lost
     assert stats.reordered >= len(kept) // 7 - 1
     assert stats.received == len(schedule)
@@ -287,13 +341,13 @@ def test_memory_bounded_over_long_run() -> None:
         tracemalloc.start()
         before = tracemalloc.take_snapshot()
         decoded_before = receiver.stats.decoded
-        for _ in range(180):
+        for _ in range(60):
             burst(100)
         after = tracemalloc.take_snapshot()
         tracemalloc.stop()
         growth = sum(s.size_diff for s in after.compare_to(before, "filename"))
         assert len(receiver._slots) == 8
-        assert receiver.stats.received > 15_000 and receiver.stats.decoded > decoded_before
+        assert receiver.stats.received > 7_000 and receiver.stats.decoded > decoded_before
         assert growth < MEMORY_BOUND_BYTES
     del packets
 

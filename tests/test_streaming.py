@@ -16,6 +16,9 @@ from retarget.fba import BAPS, read_bap
 from retarget.run import run
 from retarget.streaming import FrameStreamer, parse_address, receive
 
+#: The issue's target for BAP plus FAP (UDP payload; scripts/bench_bandwidth.py reports the clips).
+TARGET_BITS_PER_S = 2000
+
 
 def test_sent_and_received_animation_agree_within_the_quantisation_step(tmp_path, shared_data):
     avatar = load_avatar()
@@ -51,11 +54,12 @@ def test_sent_and_received_animation_agree_within_the_quantisation_step(tmp_path
     assert result.frames == sent.frames == 120 and result.stats.lost == 0
     ours = read_bap(tmp_path / "sent" / "animation.bap")
     theirs = read_bap(tmp_path / "received" / "animation.bap")
-    step = np.array([b.quant_step for b in BAPS], dtype=float)
+    assert streamer.sender is not None
+    half_step = np.array([b.quant_step for b in BAPS], dtype=float) * streamer.sender.encoder.quant_scale / 2
     animated = ours.mask[0]
-    assert np.all(np.abs(ours.values - theirs.values)[:, animated] <= step[animated])
+    assert np.all(np.abs(ours.values - theirs.values)[:, animated] <= half_step[animated])
     bits_per_s = streamer.bytes * 8 / (sent.frames / sent.fps)
-    assert bits_per_s < 50_000  # orders of magnitude below video (see scripts/bench_bandwidth.py)
+    assert bits_per_s < TARGET_BITS_PER_S
 
 
 def test_addresses_are_checked():

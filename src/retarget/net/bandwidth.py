@@ -15,7 +15,7 @@ from retarget.avatar import Avatar
 from retarget.exceptions import RetargetError
 from retarget.fba.conversion import animation_to_poses
 from retarget.fba.io import FbaAnimation
-from retarget.net.codec import FbaEncoder, frames_from_animations
+from retarget.net.codec import DEFAULT_INTRA_INTERVAL, DEFAULT_QUANT_SCALE, FbaEncoder, frames_from_animations
 from retarget.net.vmc import VmcPoser
 
 #: IPv4 (20) + UDP (8) header bytes per datagram.
@@ -55,8 +55,8 @@ def fba_stream_rate(
     bap: FbaAnimation | None = None,
     fap: FbaAnimation | None = None,
     *,
-    intra_interval: int = 25,
-    quant_scale: int = 1,
+    intra_interval: int = DEFAULT_INTRA_INTERVAL,
+    quant_scale: int = DEFAULT_QUANT_SCALE,
 ) -> StreamRate:
     """Encode a clip as the FBA stream (one packet per frame at the clip's fps) and measure it."""
     encoder = FbaEncoder(intra_interval=intra_interval, quant_scale=quant_scale, stream_id=0)

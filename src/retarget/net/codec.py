@@ -1,51 +1,53 @@
 """A compact binary packet format for one MPEG-4 FBA frame (BAP and/or FAP), with its codec.
 
-In the spirit of the standard's FBA stream (quantised, masked, intra and predictive frames), not
-bit-exact with it. One packet carries one frame: the BAP and the FAP of that frame share it.
+In the spirit of the standard's FBA stream (quantised values, masks, intra and predictive frames,
+adaptive arithmetic coding), not bit-exact with it. One packet carries one frame: the BAP and the
+FAP of that frame share it. Format version 2 (version 1 spent 21 bytes a frame on its header).
 
-Byte layout (big-endian; ``varint`` = unsigned LEB128, ``zz`` = zig-zag of a signed integer)::
+Byte layout (big-endian)::
 
-    offset size  field
-    0      2     magic 0xFB 0xA5
-    2      1     version (high nibble, = 1) | flags (low nibble):
-                   bit 0 intra (1: absolute values, 0: predictive, differences to the reference)
-                   bit 1 BAP section present
-                   bit 2 FAP section present
-                   bit 3 reserved, must be 0
-    3      1     stream id (random per encoder; a new id on an intra frame = a sender restart)
-    4      4     sequence number (u32, wraps)
-    8      1     reference back-distance: reference seq = seq - this (0 for intra, >= 1 else)
-    9      4     timestamp [ms] (u32, wraps)
-    13     ...   sections: BAP then FAP, those the flags announce
-    end-4  4     CRC-32 (zlib.crc32) over every byte before it
+    byte 0       bits 7-5 magic 0b101, bits 4-3 version (= 2), bit 2 FAP section, bit 1 BAP
+                 section, bit 0 intra (1: absolute values; 0: predictive, differences to the
+                 previous frame)
+    intra frame  1 stream id (random per encoder; a new id on an intra frame = a sender restart)
+                 4 sequence number (u32, wraps)
+                 4 timestamp [ms] (u32, wraps)
+                 ... arithmetic-coded payload
+                 4 CRC-32 (zlib.crc32) of every byte before it
+    P frame      1 sequence number, low 8 bits (the decoder extends it next to the last one)
+                 ... arithmetic-coded payload
+                 1 check byte: the low byte of the CRC-32 of (stream id, full u32 sequence number,
+                   every byte before it), so it also fails for a frame of another stream or one
+                   more than 128 frames from where the decoder is
 
-Each section::
+The payload (:mod:`retarget.net.arithmetic`: adaptive binary arithmetic coding, contexts reset at
+every intra frame and carried along the chain of predictive frames, which needs that chain
+unbroken anyway) holds, in order:
 
-    1 byte   section header: bits 0-1 mask mode, bits 2-6 quantiser scale (1-31), bit 7 sparse
-    mask     mode 0 = same mask as the reference (predictive frames only)
-             mode 1 = bitmap over the ids, ceil(n_params / 8) bytes, bit (id-1) % 8 of byte (id-1) // 8
-             mode 2 = runs: varint run count, then per run varint gap (from the end of the previous run)
-                      and varint length - 1
-    sparse   only when bit 7 is set: bitmap over the masked parameters (in id order),
-             ceil(k / 8) bytes, set where a value follows; the others are a difference of 0
-    values   one zz-varint per masked (and, when sparse, flagged) parameter in id order:
-             the quantised value q (intra) or q - q_reference (predictive)
-    FAP 1/2  FAP section only, absolute in every frame, when FAP 1 (viseme) / FAP 2 (expression) is
-             masked: viseme 2 bytes (select1 << 4 | select2, blend << 1 | def);
-             expression 3 bytes (select1 << 5 | select2 << 2 | init_face << 1 | def, intensity1,
-             intensity2)
+- P frames: the timestamp's difference to the reference's timestamp plus the reference's own
+  frame interval [ms] (0 for a steady frame rate). Intra frames: that interval (unsigned).
+- per section (BAP, then FAP, those the flags announce): intra frames code the quantiser scale
+  (1-31) and the mask as runs (count, then per run its gap from the previous run's end and its
+  length - 1); P frames a "mask changed" flag, and the runs only when it is set. Then one signed
+  integer per masked parameter in id order: the quantised value ``q`` (intra) or ``q - q_ref``
+  (P, with contexts chosen by the size of that parameter's previous difference: still parameters
+  cost a fraction of a bit). FAP section only, when FAP 1 (viseme) / FAP 2 (expression) is
+  masked: P frames a "same as the reference" flag, then where needed the raw fields (viseme
+  select1, select2 4 bits each, blend 7, def 1; expression select1, select2 3 bits each,
+  intensity1, intensity2 8 bits each, init_face 1, def 1).
 
 The value of parameter i is ``q * quant_step_i * scale`` with ``quant_step`` from
 :data:`retarget.fba.BAPS` / :data:`retarget.fba.FAPS`, so it differs from the input by at most
-``quant_step * scale / 2`` and is exact where that is 1. The reference of a predictive frame is the
-decoder's previous decoded frame, holding the last value of every parameter (0 before any). The
-encoder predicts from its own decoded values, so quantisation errors never accumulate.
+``quant_step * scale / 2`` and is exact where that is 1. The reference of a P frame is the previous
+frame, whose held values stay for parameters that leave and re-enter the mask. The encoder keeps
+the decoder's state, so quantisation errors never accumulate.
 
-The decoder checks length (limit ``max_packet_bytes``, default 1400), CRC, magic, version, flags,
-every field range and that the packet is consumed exactly, and raises :class:`PacketError` with a
-``reason`` code. A predictive frame whose reference is not the decoder's last decoded frame raises
-:class:`MissingReferenceError`; the decoder then skips predictive frames until the next intra one.
-Parsing uses only :mod:`struct` and integer arithmetic (no pickle, no eval).
+The decoder checks length (limit ``max_packet_bytes``, default 1400), magic, version, flags, the
+CRC, every field range, and that the code bytes are exactly an encoder's termination of what they
+decode to; it raises :class:`PacketError` with a ``reason`` code. A P frame whose reference is not
+the decoder's last decoded frame raises :class:`MissingReferenceError`; the decoder then skips P
+frames until the next intra one. Parsing uses only :mod:`struct` and integer arithmetic (no
+pickle, no eval).
 """
 
 from __future__ import annotations
@@ -53,24 +55,48 @@ from __future__ import annotations
 import secrets
 import struct
 import zlib
-from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
 
-from retarget.exceptions import RetargetError
-from retarget.fba.io import FbaAnimation
 from retarget.fba.tables import BAPS, FAPS, NUM_BAPS, NUM_FAPS
+from retarget.net.arithmetic import BinaryDecoder, BinaryEncoder, CodeError, ContextSet
+from retarget.net.frame import (
+    REASONS,
+    SEQ_MODULO,
+    FbaFrame,
+    MissingReferenceError,
+    PacketError,
+    animations_from_frames,
+    frames_from_animations,
+)
 
-MAGIC = b"\xfb\xa5"
-VERSION = 1
-HEADER = struct.Struct(">2sBBIBI")
-HEADER_BYTES = HEADER.size
-CRC_BYTES = 4
+__all__ = [
+    "REASONS",
+    "FbaDecoder",
+    "FbaEncoder",
+    "FbaFrame",
+    "MissingReferenceError",
+    "PacketError",
+    "PacketHeader",
+    "animations_from_frames",
+    "frames_from_animations",
+    "parse_header",
+    "seq_delta",
+]
+
+MAGIC = 0b101
+VERSION = 2
+INTRA_HEADER = struct.Struct(">BBII")
+INTRA_HEADER_BYTES = INTRA_HEADER.size
+INTRA_CRC_BYTES = 4
+P_HEADER_BYTES = 2
+P_CHECK_BYTES = 1
 DEFAULT_MAX_PACKET_BYTES = 1400
+DEFAULT_INTRA_INTERVAL = 50
+DEFAULT_QUANT_SCALE = 8
 MAX_QUANT_SCALE = 31
-SEQ_MODULO = 1 << 32
 #: Largest |parameter value| a packet may carry [parameter units].
 MAX_ABS_VALUE = (1 << 31) - 1
 
@@ -78,178 +104,94 @@ FLAG_INTRA = 0x1
 FLAG_BAP = 0x2
 FLAG_FAP = 0x4
 
-MASK_SAME, MASK_BITMAP, MASK_RUNS = 0, 1, 2
-
 BAP_QUANT_STEP = np.array([b.quant_step for b in BAPS], dtype=np.int64)
 FAP_QUANT_STEP = np.array([f.quant_step for f in FAPS], dtype=np.int64)
 
-#: Every reason a :class:`PacketError` can carry.
-REASONS = (
-    "oversized",
-    "truncated",
-    "bad_crc",
-    "bad_magic",
-    "bad_version",
-    "bad_flags",
-    "bad_field",
-    "trailing_bytes",
-    "missing_reference",
-)
+# Initial probabilities that a difference is 0, after a previous difference of 0, +1..2, -1..2,
+# above +2, below -2 (the sign context of each learns that motion goes on in its direction).
+_P_ZERO_BY_BUCKET = (0.9, 0.5, 0.5, 0.2, 0.2)
 
 
-class PacketError(RetargetError):
-    """A packet is malformed, or cannot be decoded.
-
-    Args:
-        reason: one of :data:`REASONS`.
-        detail: what was wrong, expected and found.
-    """
-
-    def __init__(self, reason: str, detail: str) -> None:
-        self.reason = reason
-        super().__init__(f"FBA packet rejected ({reason}): {detail}")
+def _ids(table: tuple, names: tuple[str, ...]) -> tuple[int, ...]:  # type: ignore[type-arg]
+    index = {p.name: p.id - 1 for p in table}
+    return tuple(index[name] for name in names)
 
 
-class MissingReferenceError(PacketError):
-    """A predictive frame arrived whose reference frame was not decoded (lost or not yet seen)."""
-
-    def __init__(self, detail: str) -> None:
-        super().__init__("missing_reference", detail)
-
-
-@dataclass(frozen=True, eq=False)
-class FbaFrame:
-    """One frame of BAP and/or FAP values, as given to the encoder or returned by the decoder.
-
-    Attributes:
-        bap_values: (296,) BAP values [1e-5 rad, translation units], 0 where not masked; ``None``
-            when the frame carries no BAPs.
-        bap_mask: (296,) True where the BAP is transmitted (``None`` with ``bap_values``).
-        fap_values: (68,) FAP values [FAPU, AU], 0 where not masked; ``None`` without FAPs.
-        fap_mask: (68,) True where the FAP is transmitted.
-        viseme: (4,) FAP 1 select1, select2, blend, def (zeros when FAP 1 is not masked).
-        expression: (6,) FAP 2 select1, intensity1, select2, intensity2, init_face, def.
-        timestamp_ms: presentation time [ms] (u32, wraps).
-        seq: sequence number (set by the encoder / from the packet).
-        stream_id: the encoder's stream id (set by the encoder / from the packet).
-        intra: True for an intra (absolute) frame.
-    """
-
-    bap_values: npt.NDArray[np.int64] | None = None
-    bap_mask: npt.NDArray[np.bool_] | None = None
-    fap_values: npt.NDArray[np.int64] | None = None
-    fap_mask: npt.NDArray[np.bool_] | None = None
-    viseme: npt.NDArray[np.int64] | None = None
-    expression: npt.NDArray[np.int64] | None = None
-    timestamp_ms: int = 0
-    seq: int = 0
-    stream_id: int = 0
-    intra: bool = False
-
-    def __post_init__(self) -> None:
-        for kind, n in (("bap", NUM_BAPS), ("fap", NUM_FAPS)):
-            values, mask = getattr(self, f"{kind}_values"), getattr(self, f"{kind}_mask")
-            if values is None and mask is None:
-                continue
-            if values is None or mask is None:
-                raise PacketError("bad_field", f"FbaFrame needs both {kind}_values and {kind}_mask")
-            v = np.array(values).astype(np.int64)
-            m = np.array(mask, dtype=bool)
-            if v.shape != (n,) or m.shape != (n,):
-                raise PacketError(
-                    "bad_field",
-                    f"{kind}_values and {kind}_mask must have shape ({n},), got {v.shape}, {m.shape}",
-                )
-            v = np.where(m, v, 0)
-            v.setflags(write=False)
-            m.setflags(write=False)
-            object.__setattr__(self, f"{kind}_values", v)
-            object.__setattr__(self, f"{kind}_mask", m)
-        for name, width in (("viseme", 4), ("expression", 6)):
-            given = getattr(self, name)
-            if self.fap_values is None:
-                object.__setattr__(self, name, None)
-                continue
-            array = np.zeros(width, np.int64) if given is None else np.array(given).astype(np.int64)
-            if array.shape != (width,):
-                raise PacketError(
-                    "bad_field", f"FbaFrame.{name} must have shape ({width},), got {array.shape}"
-                )
-            array.setflags(write=False)
-            object.__setattr__(self, name, array)
+#: Head rotation FAPs (pitch, yaw, roll: 48-50) and the neck BAPs whose sum they equal (vc4 and
+#: skullbase tilt, torsion, roll; both in 1e-5 rad): a frame with both sends the FAPs as their
+#: difference to the decoded BAP sum, so head motion is not paid for twice.
+LINKED_FAPS = _ids(FAPS, ("head_pitch", "head_yaw", "head_roll"))
+LINKED_BAPS = tuple(_ids(BAPS, (f"vc4_{axis}", f"skullbase_{axis}")) for axis in ("tilt", "torsion", "roll"))
 
 
-def frames_from_animations(
-    bap: FbaAnimation | None = None, fap: FbaAnimation | None = None
-) -> Iterator[FbaFrame]:
-    """Yield one :class:`FbaFrame` per frame of a BAP and/or FAP animation.
-
-    With both, the longer sets the frame count and the shorter stops contributing after its end.
-    Timestamps follow the first animation's fps [ms].
-    """
-    anims = [a for a in (bap, fap) if a is not None]
-    if not anims:
-        raise PacketError("bad_field", "frames_from_animations needs a BAP or a FAP animation")
-    fps = anims[0].fps
-    for k in range(max(a.n_frames for a in anims)):
-        fields: dict[str, object] = {"timestamp_ms": round(k * 1000.0 / fps) % SEQ_MODULO}
-        if bap is not None and k < bap.n_frames:
-            fields.update(bap_values=bap.values[k], bap_mask=bap.mask[k])
-        if fap is not None and k < fap.n_frames:
-            fields.update(fap_values=fap.values[k], fap_mask=fap.mask[k])
-            fields.update(viseme=fap.viseme[k], expression=fap.expression[k])  # type: ignore[index]
-        yield FbaFrame(**fields)  # type: ignore[arg-type]
+def seq_delta(a: int, b: int) -> int:
+    """Signed wrap-aware difference ``a - b`` of two u32 sequence numbers."""
+    return ((a - b + (1 << 31)) % SEQ_MODULO) - (1 << 31)
 
 
-def animations_from_frames(
-    frames: list[FbaFrame], *, fps: float, name: str = "retarget"
-) -> tuple[FbaAnimation | None, FbaAnimation | None]:
-    """Build the BAP and FAP animations (``None`` where no frame carried that kind) from frames."""
-    out: list[FbaAnimation | None] = []
-    for kind, n, version in (("bap", NUM_BAPS, "3.2"), ("fap", NUM_FAPS, "2.1")):
-        rows = [f for f in frames if getattr(f, f"{kind}_values") is not None]
-        if not rows:
-            out.append(None)
-            continue
-        viseme = expression = None
-        if kind == "fap":
-            viseme = np.stack([np.asarray(f.viseme) for f in rows])
-            expression = np.stack([np.asarray(f.expression) for f in rows])
-        out.append(
-            FbaAnimation(
-                kind=kind,
-                version=version,
-                name=name,
-                fps=fps,
-                values=np.stack([getattr(f, f"{kind}_values") for f in rows]).reshape(-1, n),
-                mask=np.stack([getattr(f, f"{kind}_mask") for f in rows]).reshape(-1, n),
-                viseme=viseme,
-                expression=expression,
-            )
-        )
-    return out[0], out[1]
+def _bucket(difference: int) -> int:
+    if difference == 0:
+        return 0
+    return (1 if -2 <= difference <= 2 else 3) + (difference < 0)
 
 
-# ---------------------------------------------------------------- varints and bitmaps
+class _Models:
+    """Where each adaptive context of a stream lives in its probability list (fresh at every intra)."""
+
+    def __init__(self, contexts: ContextSet) -> None:
+        self.time = contexts.int_model(0.9)
+        self.misc = contexts.int_model(0.5)
+        self.mask_changed = contexts.context(0.95)
+        self.fap12_same = contexts.context(0.8)
+        self.intra = {kind: contexts.int_model(0.3) for kind in ("bap", "fap")}
+        self.linked = contexts.int_model(0.8)
+        self.residual = {kind: [contexts.int_model(p) for p in _P_ZERO_BY_BUCKET] for kind in ("bap", "fap")}
 
 
-def _put_varint(out: bytearray, value: int) -> None:
-    while value > 0x7F:
-        out.append((value & 0x7F) | 0x80)
-        value >>= 7
-    out.append(value)
+_CONTEXTS = ContextSet()
+_MODELS = _Models(_CONTEXTS)
 
 
-def _zigzag(value: int) -> int:
-    return (value << 1) ^ (value >> 63) if value < 0 else value << 1
+@dataclass
+class _Section:
+    """Decoded state of one section kind: held quantised values and the last differences."""
+
+    q: npt.NDArray[np.int64]
+    mask: npt.NDArray[np.bool_]
+    scale: int
+    bucket: npt.NDArray[np.int64]
 
 
-def _unzigzag(value: int) -> int:
-    return (value >> 1) ^ -(value & 1)
+@dataclass
+class _State:
+    """Everything a P frame is predicted from (identical in encoder and decoder)."""
+
+    stream_id: int
+    seq: int
+    timestamp_ms: int
+    interval_ms: int
+    probs: list[int] = field(default_factory=_CONTEXTS.initial)
+    sections: dict[str, _Section] = field(default_factory=dict)
+    viseme: npt.NDArray[np.int64] = field(default_factory=lambda: np.zeros(4, np.int64))
+    expression: npt.NDArray[np.int64] = field(default_factory=lambda: np.zeros(6, np.int64))
 
 
-def _bitmap(bits: npt.NDArray[np.bool_]) -> bytes:
-    return np.packbits(bits, bitorder="little").tobytes()
+_KINDS = (("bap", NUM_BAPS, BAP_QUANT_STEP, FLAG_BAP), ("fap", NUM_FAPS, FAP_QUANT_STEP, FLAG_FAP))
+
+
+def _linked_predictions(state: _State, scale: int) -> dict[int, int]:
+    """FAP index -> predicted quantised value from this frame's decoded neck BAPs (where masked)."""
+    bap = state.sections.get("bap")
+    if bap is None:
+        return {}
+    predictions = {}
+    for fap_index, bap_indices in zip(LINKED_FAPS, LINKED_BAPS, strict=True):
+        used = [i for i in bap_indices if bap.mask[i]]
+        if used:
+            radians_e5 = sum(int(bap.q[i] * BAP_QUANT_STEP[i]) for i in used) * bap.scale
+            step = int(FAP_QUANT_STEP[fap_index]) * scale
+            predictions[fap_index] = (2 * radians_e5 + step) // (2 * step)  # round half up
+    return predictions
 
 
 def _runs(mask: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
@@ -258,64 +200,8 @@ def _runs(mask: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), (ends - starts).tolist(), strict=True))
 
 
-class _Reader:
-    """Bounds-checked reading from a packet body; every failure is a :class:`PacketError`."""
-
-    def __init__(self, data: bytes | memoryview, start: int, end: int) -> None:
-        self.data, self.pos, self.end = data, start, end
-
-    def byte(self, what: str) -> int:
-        if self.pos >= self.end:
-            raise PacketError("truncated", f"packet ends before {what}")
-        value = self.data[self.pos]
-        self.pos += 1
-        return value
-
-    def take(self, n: int, what: str) -> bytes:
-        if self.pos + n > self.end:
-            raise PacketError("truncated", f"packet ends inside {what} ({n} bytes needed)")
-        chunk = bytes(self.data[self.pos : self.pos + n])
-        self.pos += n
-        return chunk
-
-    def varint(self, what: str) -> int:
-        value = shift = 0
-        while True:
-            b = self.byte(what)
-            value |= (b & 0x7F) << shift
-            if not b & 0x80:
-                return value
-            shift += 7
-            if shift > 35:
-                raise PacketError("bad_field", f"varint of {what} longer than 5 bytes")
-
-
-# ---------------------------------------------------------------- shared state
-
-
-@dataclass
-class _Reference:
-    """The decoded state a predictive frame refers to: quantised held values of one kind."""
-
-    q: npt.NDArray[np.int64]
-    mask: npt.NDArray[np.bool_]
-    scale: int
-
-
-class _Section:
-    """Static description of one section kind."""
-
-    def __init__(self, kind: str, n: int, steps: npt.NDArray[np.int64]) -> None:
-        self.kind, self.n, self.steps = kind, n, steps
-        self.bitmap_bytes = (n + 7) // 8
-
-
-_SECTIONS = (_Section("bap", NUM_BAPS, BAP_QUANT_STEP), _Section("fap", NUM_FAPS, FAP_QUANT_STEP))
-
-
-def seq_delta(a: int, b: int) -> int:
-    """Signed wrap-aware difference ``a - b`` of two u32 sequence numbers."""
-    return ((a - b + (1 << 31)) % SEQ_MODULO) - (1 << 31)
+def _p_check(stream_id: int, seq: int, body: bytes | memoryview) -> int:
+    return zlib.crc32(body, zlib.crc32(struct.pack(">BI", stream_id, seq))) & 0xFF
 
 
 # ---------------------------------------------------------------- encoder
@@ -325,7 +211,7 @@ class FbaEncoder:
     """Turns :class:`FbaFrame` s into packets, keeping the predictive reference.
 
     Args:
-        intra_interval: an intra frame every this many frames (1 = intra only).
+        intra_interval: an intra frame every this many frames (1 = intra only) [frames].
         quant_scale: multiplier (1-31) of every quant step, the standard's quantiser [-].
         stream_id: 0-255; default random (a restarted sender gets a new one).
         first_seq: sequence number of the first packet.
@@ -335,8 +221,8 @@ class FbaEncoder:
     def __init__(
         self,
         *,
-        intra_interval: int = 25,
-        quant_scale: int = 1,
+        intra_interval: int = DEFAULT_INTRA_INTERVAL,
+        quant_scale: int = DEFAULT_QUANT_SCALE,
         stream_id: int | None = None,
         first_seq: int = 0,
         max_packet_bytes: int = DEFAULT_MAX_PACKET_BYTES,
@@ -347,16 +233,19 @@ class FbaEncoder:
             raise PacketError("bad_field", f"quant_scale must be 1-{MAX_QUANT_SCALE}, got {quant_scale}")
         if stream_id is not None and not 0 <= stream_id <= 255:
             raise PacketError("bad_field", f"stream_id must be 0-255, got {stream_id}")
-        if max_packet_bytes < HEADER_BYTES + CRC_BYTES:
-            raise PacketError("bad_field", f"max_packet_bytes must be >= {HEADER_BYTES + CRC_BYTES}")
+        if max_packet_bytes < INTRA_HEADER_BYTES + INTRA_CRC_BYTES:
+            raise PacketError(
+                "bad_field", f"max_packet_bytes must be >= {INTRA_HEADER_BYTES + INTRA_CRC_BYTES}"
+            )
         self.intra_interval = intra_interval
         self.quant_scale = quant_scale
         self.stream_id = secrets.randbelow(256) if stream_id is None else stream_id
         self.seq = first_seq % SEQ_MODULO
         self.max_packet_bytes = max_packet_bytes
         self._since_intra = 0
-        self._refs: dict[str, _Reference] = {}
+        self._state: _State | None = None
         self._force_intra = True
+        self._last_timestamp_ms: int | None = None
 
     def force_intra(self) -> None:
         """Make the next frame an intra frame."""
@@ -364,100 +253,160 @@ class FbaEncoder:
 
     def encode(self, frame: FbaFrame) -> bytes:
         """The packet for ``frame`` (its ``seq``/``stream_id``/``intra`` fields are ignored)."""
-        kinds = [s for s in _SECTIONS if getattr(frame, f"{s.kind}_values") is not None]
+        kinds = [k for k in _KINDS if getattr(frame, f"{k[0]}_values") is not None]
+        if not kinds:
+            raise PacketError("bad_flags", "a frame needs BAP or FAP values")
+        state = self._state
         intra = (
             self._force_intra
             or self._since_intra >= self.intra_interval
-            or any(s.kind not in self._refs for s in kinds)
+            or state is None
+            or any(k[0] not in state.sections for k in kinds)
+            or set(state.sections) != {k[0] for k in kinds}
         )
-        flags = (FLAG_INTRA if intra else 0) | sum(FLAG_BAP if s.kind == "bap" else FLAG_FAP for s in kinds)
-        out = bytearray(
-            HEADER.pack(
-                MAGIC,
-                (VERSION << 4) | flags,
-                self.stream_id,
-                self.seq,
-                0 if intra else 1,
-                int(frame.timestamp_ms) % SEQ_MODULO,
-            )
-        )
-        new_refs = {}
-        for section in kinds:
-            new_refs[section.kind] = self._encode_section(out, section, frame, intra)
-        out += struct.pack(">I", zlib.crc32(out))
-        if len(out) > self.max_packet_bytes:
+        timestamp = int(frame.timestamp_ms) % SEQ_MODULO
+        interval = 0 if self._last_timestamp_ms is None else seq_delta(timestamp, self._last_timestamp_ms)
+        flags = (FLAG_INTRA if intra else 0) | sum(k[3] for k in kinds)
+        if intra or state is None:
+            state = _State(self.stream_id, self.seq, timestamp, max(interval, 0))
+            coder = BinaryEncoder(state.probs)
+            coder.uint(state.interval_ms, _MODELS.misc)
+        else:
+            predicted = (state.timestamp_ms + state.interval_ms) % SEQ_MODULO
+            state = _copy_for_next(state, self.seq, timestamp)
+            coder = BinaryEncoder(state.probs)
+            coder.sint(seq_delta(timestamp, predicted), _MODELS.time)
+        try:
+            for kind, _n, steps, _flag in kinds:
+                _encode_section(coder, state, kind, steps, frame, intra, self.quant_scale)
+        except PacketError:
+            self._force_intra = True  # the shared contexts may have adapted to a frame never sent
+            raise
+        payload = coder.finish()
+        byte0 = (MAGIC << 5) | (VERSION << 3) | flags
+        if intra:
+            body = INTRA_HEADER.pack(byte0, self.stream_id, self.seq, timestamp) + payload
+            packet = body + struct.pack(">I", zlib.crc32(body))
+        else:
+            body = bytes((byte0, self.seq & 0xFF)) + payload
+            packet = body + bytes((_p_check(self.stream_id, self.seq, body),))
+        if len(packet) > self.max_packet_bytes:
+            self._force_intra = True
             raise PacketError(
                 "oversized",
-                f"encoded packet is {len(out)} bytes, limit max_packet_bytes={self.max_packet_bytes}",
+                f"encoded packet is {len(packet)} bytes, limit max_packet_bytes={self.max_packet_bytes}",
             )
-        self._refs = new_refs
+        self._state = state
+        self._last_timestamp_ms = timestamp
         self.seq = (self.seq + 1) % SEQ_MODULO
         self._since_intra = 1 if intra else self._since_intra + 1
         self._force_intra = False
-        return bytes(out)
-
-    def _encode_section(self, out: bytearray, section: _Section, frame: FbaFrame, intra: bool) -> _Reference:
-        values = getattr(frame, f"{section.kind}_values")
-        mask = getattr(frame, f"{section.kind}_mask")
-        step = section.steps * self.quant_scale
-        q = np.rint(values / step).astype(np.int64)
-        ref = self._refs.get(section.kind)
-        if np.abs(q * step).max(initial=0) > MAX_ABS_VALUE:
-            raise PacketError("bad_field", f"a {section.kind.upper()} value exceeds |{MAX_ABS_VALUE}|")
-        # mask: cheapest of same / bitmap / runs
-        if not intra and ref is not None and np.array_equal(ref.mask, mask):
-            mode, mask_bytes = MASK_SAME, b""
-        else:
-            bitmap = _bitmap(mask)
-            runs = bytearray()
-            runs_list = _runs(mask)
-            _put_varint(runs, len(runs_list))
-            end = 0
-            for start, length in runs_list:
-                _put_varint(runs, start - end)
-                _put_varint(runs, length - 1)
-                end = start + length
-            mode, mask_bytes = (MASK_RUNS, bytes(runs)) if len(runs) < len(bitmap) else (MASK_BITMAP, bitmap)
-        held = ref.q.copy() if ref is not None and not intra else np.zeros(section.n, np.int64)
-        code = q[mask] - (held[mask] if not intra else 0)
-        nonzero = code != 0
-        dense = bytearray()
-        for v in code.tolist():
-            _put_varint(dense, _zigzag(v))
-        sparse_map = _bitmap(nonzero)
-        sparse = bytearray(sparse_map)
-        for v in code[nonzero].tolist():
-            _put_varint(sparse, _zigzag(v))
-        use_sparse = len(sparse) < len(dense)
-        out.append(mode | (self.quant_scale << 2) | (0x80 if use_sparse else 0))
-        out += mask_bytes
-        out += sparse if use_sparse else dense
-        if section.kind == "fap":
-            _put_fap12(out, mask, frame.viseme, frame.expression)  # type: ignore[arg-type]
-        held[mask] = q[mask]
-        return _Reference(q=held, mask=mask.copy(), scale=self.quant_scale)
+        return packet
 
 
-def _put_fap12(
-    out: bytearray,
-    mask: npt.NDArray[np.bool_],
-    viseme: npt.NDArray[np.int64],
-    expression: npt.NDArray[np.int64],
+def _copy_for_next(state: _State, seq: int, timestamp_ms: int) -> _State:
+    """The state after a P frame: sections copied, the contexts shared (the caller may clone them)."""
+    interval = seq_delta(timestamp_ms, state.timestamp_ms)
+    return _State(
+        stream_id=state.stream_id,
+        seq=seq,
+        timestamp_ms=timestamp_ms,
+        interval_ms=interval,
+        probs=state.probs,
+        sections={
+            k: _Section(s.q.copy(), s.mask, s.scale, s.bucket.copy()) for k, s in state.sections.items()
+        },
+        viseme=state.viseme,
+        expression=state.expression,
+    )
+
+
+def _encode_mask(coder: BinaryEncoder, models: _Models, mask: npt.NDArray[np.bool_]) -> None:
+    runs = _runs(mask)
+    coder.uint(len(runs), models.misc)
+    end = 0
+    for start, length in runs:
+        coder.uint(start - end, models.misc)
+        coder.uint(length - 1, models.misc)
+        end = start + length
+
+
+def _encode_section(
+    coder: BinaryEncoder,
+    state: _State,
+    kind: str,
+    steps: npt.NDArray[np.int64],
+    frame: FbaFrame,
+    intra: bool,
+    scale: int,
 ) -> None:
+    values = getattr(frame, f"{kind}_values")
+    mask = getattr(frame, f"{kind}_mask")
+    q = np.rint(values / (steps * scale)).astype(np.int64)
+    if np.abs(q * steps * scale).max(initial=0) > MAX_ABS_VALUE:
+        raise PacketError("bad_field", f"a {kind.upper()} value exceeds |{MAX_ABS_VALUE}|")
+    models = _MODELS
+    if intra:
+        section = _Section(np.zeros(len(mask), np.int64), mask.copy(), scale, np.ones(len(mask), np.int64))
+        coder.uint(scale, models.misc)
+        _encode_mask(coder, models, mask)
+        linked = _linked_predictions(state, scale) if kind == "fap" else {}
+        for i in np.flatnonzero(mask).tolist():
+            if i in linked:
+                coder.sint(int(q[i]) - linked[i], models.linked)
+            else:
+                coder.sint(int(q[i]), models.intra[kind])
+            section.q[i] = q[i]
+    else:
+        section = state.sections[kind]
+        changed = not np.array_equal(section.mask, mask)
+        coder.bit(int(changed), models.mask_changed)
+        if changed:
+            _encode_mask(coder, models, mask)
+            section.mask = mask.copy()
+        residual_models = models.residual[kind]
+        linked = _linked_predictions(state, scale) if kind == "fap" else {}
+        for i in np.flatnonzero(mask).tolist():
+            if i in linked:
+                coder.sint(int(q[i]) - linked[i], models.linked)
+            else:
+                difference = int(q[i] - section.q[i])
+                coder.sint(difference, residual_models[section.bucket[i]])
+                section.bucket[i] = _bucket(difference)
+            section.q[i] = q[i]
+    state.sections[kind] = section
+    if kind == "fap":
+        _encode_fap12(coder, state, mask, frame, intra)
+
+
+def _encode_fap12(
+    coder: BinaryEncoder, state: _State, mask: npt.NDArray[np.bool_], frame: FbaFrame, intra: bool
+) -> None:
+    viseme, expression = np.asarray(frame.viseme), np.asarray(frame.expression)
     if mask[0]:
         s1, s2, blend, vdef = (int(x) for x in viseme)
         if not (0 <= s1 <= 15 and 0 <= s2 <= 15 and 0 <= blend <= 127 and vdef in (0, 1)):
             raise PacketError(
                 "bad_field", f"viseme {viseme.tolist()} out of range (selects 0-15, blend 0-127)"
             )
-        out += bytes((s1 << 4 | s2, blend << 1 | vdef))
+        same = not intra and np.array_equal(viseme, state.viseme)
+        if not intra:
+            coder.bit(int(not same), _MODELS.fap12_same)
+        if not same:
+            coder.bits((s1 << 12) | (s2 << 8) | (blend << 1) | vdef, 16)
+        state.viseme = viseme.astype(np.int64).copy()
     if mask[1]:
         e1, i1, e2, i2, init, edef = (int(x) for x in expression)
         if not (0 <= e1 <= 7 and 0 <= e2 <= 7 and 0 <= i1 <= 255 and 0 <= i2 <= 255 and init in (0, 1)):
             raise PacketError("bad_field", f"expression {expression.tolist()} out of range")
         if edef not in (0, 1):
             raise PacketError("bad_field", f"expression_def must be 0/1, got {edef}")
-        out += bytes((e1 << 5 | e2 << 2 | init << 1 | edef, i1, i2))
+        same = not intra and np.array_equal(expression, state.expression)
+        if not intra:
+            coder.bit(int(not same), _MODELS.fap12_same)
+        if not same:
+            coder.bits((e1 << 21) | (e2 << 18) | (i1 << 10) | (i2 << 2) | (init << 1) | edef, 24)
+        state.expression = expression.astype(np.int64).copy()
 
 
 # ---------------------------------------------------------------- decoder
@@ -465,13 +414,21 @@ def _put_fap12(
 
 @dataclass(frozen=True)
 class PacketHeader:
-    """The fixed header of a packet (after length, CRC and magic/version checks)."""
+    """The header of a packet that passed the length, magic, version, flag and CRC checks.
+
+    Attributes:
+        flags: intra / BAP / FAP bits.
+        stream_id: the sender's stream id (for a P frame: the one it was checked against).
+        seq: full u32 sequence number (for a P frame: extended next to the given one).
+        ref_seq: the frame it is predicted from (``seq`` for an intra frame).
+        timestamp_ms: [ms], ``None`` for a P frame (it is in the payload).
+    """
 
     flags: int
     stream_id: int
     seq: int
     ref_seq: int
-    timestamp_ms: int
+    timestamp_ms: int | None
 
     @property
     def intra(self) -> bool:
@@ -479,36 +436,64 @@ class PacketHeader:
         return bool(self.flags & FLAG_INTRA)
 
 
-def parse_header(
-    packet: bytes | memoryview, *, max_packet_bytes: int = DEFAULT_MAX_PACKET_BYTES
-) -> PacketHeader:
-    """Check a packet's size, CRC, magic, version and flags; return its header.
-
-    Raises:
-        PacketError: with reason oversized, truncated, bad_crc, bad_magic, bad_version, bad_flags.
-    """
+def _check_byte0(packet: bytes | memoryview, max_packet_bytes: int) -> int:
     n = len(packet)
     if n > max_packet_bytes:
         raise PacketError("oversized", f"{n} bytes, limit max_packet_bytes={max_packet_bytes}")
-    if n < HEADER_BYTES + CRC_BYTES:
-        raise PacketError("truncated", f"{n} bytes, a packet has at least {HEADER_BYTES + CRC_BYTES}")
-    magic, ver_flags, stream_id, seq, back, timestamp = HEADER.unpack_from(packet, 0)
-    if magic != MAGIC:
-        raise PacketError("bad_magic", f"magic {magic.hex()}, expected {MAGIC.hex()}")
-    (crc,) = struct.unpack_from(">I", packet, n - CRC_BYTES)
-    if zlib.crc32(packet[: n - CRC_BYTES]) != crc:
-        raise PacketError("bad_crc", "CRC-32 does not match the packet's bytes")
-    if ver_flags >> 4 != VERSION:
-        raise PacketError("bad_version", f"version {ver_flags >> 4}, this decoder reads version {VERSION}")
-    flags = ver_flags & 0xF
-    if flags & 0x8 or not flags & (FLAG_BAP | FLAG_FAP):
-        raise PacketError("bad_flags", f"flags {flags:#x}: reserved bit set or no BAP/FAP section")
-    intra = bool(flags & FLAG_INTRA)
-    if intra != (back == 0):
+    if n < P_HEADER_BYTES + P_CHECK_BYTES:
+        raise PacketError("truncated", f"{n} bytes, a packet has at least {P_HEADER_BYTES + P_CHECK_BYTES}")
+    byte0 = packet[0]
+    if byte0 >> 5 != MAGIC:
+        raise PacketError("bad_magic", f"first byte {byte0:#04x}: its top 3 bits are not 0b101")
+    if (byte0 >> 3) & 0x3 != VERSION:
         raise PacketError(
-            "bad_field", f"reference back-distance {back} for an {'intra' if intra else 'P'} frame"
+            "bad_version", f"version {(byte0 >> 3) & 0x3}, this decoder reads version {VERSION}"
         )
-    return PacketHeader(flags, stream_id, seq, (seq - back) % SEQ_MODULO, timestamp)
+    if not byte0 & (FLAG_BAP | FLAG_FAP):
+        raise PacketError("bad_flags", f"flags {byte0 & 0x7:#x}: no BAP or FAP section")
+    return byte0
+
+
+def parse_header(
+    packet: bytes | memoryview,
+    *,
+    max_packet_bytes: int = DEFAULT_MAX_PACKET_BYTES,
+    stream_id: int | None = None,
+    near_seq: int | None = None,
+) -> PacketHeader:
+    """Check a packet's size, magic, version, flags and CRC; return its header.
+
+    Args:
+        packet: the datagram.
+        max_packet_bytes: size limit.
+        stream_id: the stream a P frame must belong to (the last intra frame's).
+        near_seq: a sequence number close to the P frame's (the last one received), to extend
+            its 8 bits.
+
+    Raises:
+        PacketError: reason oversized, truncated, bad_magic, bad_version, bad_flags, bad_crc.
+        MissingReferenceError: a P frame and no ``stream_id``/``near_seq`` (no intra frame yet).
+    """
+    byte0 = _check_byte0(packet, max_packet_bytes)
+    n = len(packet)
+    if byte0 & FLAG_INTRA:
+        if n < INTRA_HEADER_BYTES + INTRA_CRC_BYTES:
+            raise PacketError(
+                "truncated", f"{n} bytes, an intra frame has at least {INTRA_HEADER_BYTES + INTRA_CRC_BYTES}"
+            )
+        (crc,) = struct.unpack_from(">I", packet, n - INTRA_CRC_BYTES)
+        if zlib.crc32(packet[: n - INTRA_CRC_BYTES]) != crc:
+            raise PacketError("bad_crc", "CRC-32 does not match the packet's bytes")
+        _, sid, seq, timestamp = INTRA_HEADER.unpack_from(packet, 0)
+        return PacketHeader(byte0 & 0x7, sid, seq, seq, timestamp)
+    if stream_id is None or near_seq is None:
+        raise MissingReferenceError("predictive frame before any intra frame of its stream")
+    seq = (near_seq + ((packet[1] - near_seq + 128) % 256) - 128) % SEQ_MODULO
+    if _p_check(stream_id, seq, packet[: n - P_CHECK_BYTES]) != packet[n - 1]:
+        raise PacketError(
+            "bad_crc", f"check byte does not match (corrupt, or not frame ~{near_seq} of stream {stream_id})"
+        )
+    return PacketHeader(byte0 & 0x7, stream_id, seq, (seq - 1) % SEQ_MODULO, None)
 
 
 class FbaDecoder:
@@ -520,105 +505,153 @@ class FbaDecoder:
 
     def __init__(self, *, max_packet_bytes: int = DEFAULT_MAX_PACKET_BYTES) -> None:
         self.max_packet_bytes = max_packet_bytes
-        self._refs: dict[str, _Reference] = {}
-        self._last: tuple[int, int] | None = None  # (stream_id, seq) of the reference
+        self._state: _State | None = None
 
     def reset(self) -> None:
         """Forget the reference (the next predictive frame raises MissingReferenceError)."""
-        self._refs, self._last = {}, None
+        self._state = None
 
     def decode(self, packet: bytes | memoryview) -> FbaFrame:
         """Decode one packet.
 
         Raises:
             PacketError: malformed (see :data:`REASONS`); the reference is kept.
-            MissingReferenceError: predictive frame whose reference was not the last decoded frame.
+            MissingReferenceError: P frame whose reference was not the last decoded frame.
         """
-        header = parse_header(packet, max_packet_bytes=self.max_packet_bytes)
-        if not header.intra:
-            if self._last != (header.stream_id, header.ref_seq):
-                raise MissingReferenceError(
-                    f"frame {header.seq} of stream {header.stream_id} refers to frame {header.ref_seq}; "
-                    f"last decoded: {self._last}; waiting for an intra frame"
-                )
-        reader = _Reader(packet, HEADER_BYTES, len(packet) - CRC_BYTES)
-        fields: dict[str, object] = {}
-        new_refs = {}
-        for section, flag in zip(_SECTIONS, (FLAG_BAP, FLAG_FAP), strict=True):
-            if not header.flags & flag:
-                continue
-            ref = None if header.intra else self._refs.get(section.kind)
-            if not header.intra and ref is None:
-                raise MissingReferenceError(f"predictive {section.kind.upper()} section without a reference")
-            new_refs[section.kind] = self._decode_section(reader, section, ref, fields)
-        if reader.pos != reader.end:
-            raise PacketError("trailing_bytes", f"{reader.end - reader.pos} bytes after the last section")
-        self._refs = new_refs
-        self._last = (header.stream_id, header.seq)
+        last = self._state
+        header = parse_header(
+            packet,
+            max_packet_bytes=self.max_packet_bytes,
+            stream_id=None if last is None else last.stream_id,
+            near_seq=None if last is None else (last.seq + 1) % SEQ_MODULO,
+        )
+        if not header.intra and (last is None or last.seq != header.ref_seq):
+            raise MissingReferenceError(
+                f"frame {header.seq} of stream {header.stream_id} refers to frame {header.ref_seq}; "
+                f"last decoded: {None if last is None else last.seq}; waiting for an intra frame"
+            )
+        if header.intra:
+            code = packet[INTRA_HEADER_BYTES : len(packet) - INTRA_CRC_BYTES]
+        else:
+            code = packet[P_HEADER_BYTES : len(packet) - P_CHECK_BYTES]
+        # a P frame works on a copy of the contexts: a bad packet must leave the reference as it was
+        probs = _CONTEXTS.initial() if header.intra or last is None else last.probs.copy()
+        coder = BinaryDecoder(code, probs)
+        try:
+            state, fields = _decode_payload(coder, header, last)
+            coder.finish()
+        except CodeError as err:
+            raise PacketError("bad_code", str(err)) from err
+        self._state = state
         return FbaFrame(
             **fields,  # type: ignore[arg-type]
-            timestamp_ms=header.timestamp_ms,
+            timestamp_ms=state.timestamp_ms,
             seq=header.seq,
             stream_id=header.stream_id,
             intra=header.intra,
         )
 
-    def _decode_section(
-        self, reader: _Reader, section: _Section, ref: _Reference | None, fields: dict[str, object]
-    ) -> _Reference:
-        kind = section.kind
-        head = reader.byte(f"{kind} section header")
-        mode, scale, use_sparse = head & 0x3, (head >> 2) & 0x1F, bool(head & 0x80)
-        if scale == 0:
-            raise PacketError("bad_field", f"{kind} quantiser scale 0 (must be 1-{MAX_QUANT_SCALE})")
-        if ref is not None and scale != ref.scale:
-            raise PacketError("bad_field", f"{kind} quantiser scale changed in a predictive frame")
-        if mode == MASK_SAME:
-            if ref is None:
-                raise PacketError("bad_field", f"{kind} mask mode 'same' in an intra frame")
-            mask = ref.mask.copy()
-        elif mode == MASK_BITMAP:
-            raw = np.frombuffer(reader.take(section.bitmap_bytes, f"{kind} mask"), np.uint8)
-            bits = np.unpackbits(raw, bitorder="little")
-            if bits[section.n :].any():
-                raise PacketError("bad_field", f"{kind} mask sets bits beyond id {section.n}")
-            mask = bits[: section.n].astype(bool)
-        elif mode == MASK_RUNS:
-            mask = np.zeros(section.n, bool)
-            end = 0
-            for _ in range(reader.varint(f"{kind} run count")):
-                start = end + reader.varint(f"{kind} run gap")
-                end = start + reader.varint(f"{kind} run length") + 1
-                if end > section.n:
-                    raise PacketError("bad_field", f"{kind} mask run ends at {end} > {section.n} parameters")
-                mask[start:end] = True
-        else:
-            raise PacketError("bad_field", f"{kind} mask mode {mode} (valid: 0 same, 1 bitmap, 2 runs)")
-        k = int(mask.sum())
-        if use_sparse:
-            raw = np.frombuffer(reader.take((k + 7) // 8, f"{kind} sparse map"), np.uint8)
-            bits = np.unpackbits(raw, bitorder="little")
-            if bits[k:].any():
-                raise PacketError("bad_field", f"{kind} sparse map sets bits beyond {k} parameters")
-            present = bits[:k].astype(bool)
-        else:
-            present = np.ones(k, bool)
-        code = np.zeros(k, np.int64)
-        for i in np.flatnonzero(present).tolist():
-            code[i] = _unzigzag(reader.varint(f"{kind} value"))
-        held = ref.q.copy() if ref is not None else np.zeros(section.n, np.int64)
-        held[mask] = code + (held[mask] if ref is not None else 0)
-        values = np.where(mask, held * section.steps * scale, 0)
-        if np.abs(values).max(initial=0) > MAX_ABS_VALUE:
-            raise PacketError("bad_field", f"a decoded {kind} value exceeds |{MAX_ABS_VALUE}|")
-        fields[f"{kind}_values"], fields[f"{kind}_mask"] = values, mask
-        if kind == "fap":
-            viseme, expression = np.zeros(4, np.int64), np.zeros(6, np.int64)
-            if mask[0]:
-                a, b = reader.take(2, "viseme")
-                viseme[:] = (a >> 4, a & 0xF, b >> 1, b & 1)
-            if mask[1]:
-                a, i1, i2 = reader.take(3, "expression")
-                expression[:] = (a >> 5, i1, (a >> 2) & 0x7, i2, (a >> 1) & 1, a & 1)
-            fields["viseme"], fields["expression"] = viseme, expression
-        return _Reference(q=held, mask=mask, scale=scale)
+
+def _decode_payload(
+    coder: BinaryDecoder, header: PacketHeader, last: _State | None
+) -> tuple[_State, dict[str, object]]:
+    intra = header.intra
+    if intra:
+        state = _State(header.stream_id, header.seq, int(header.timestamp_ms or 0), 0, probs=coder.probs)
+        state.interval_ms = coder.uint(_MODELS.misc)
+    elif last is None:
+        raise MissingReferenceError("predictive frame and no reference")
+    else:
+        predicted = last.timestamp_ms + last.interval_ms
+        timestamp = (predicted + coder.sint(_MODELS.time)) % SEQ_MODULO
+        state = _copy_for_next(last, header.seq, timestamp)
+        state.probs = coder.probs
+    fields: dict[str, object] = {}
+    present = {kind for kind, _n, _s, flag in _KINDS if header.flags & flag}
+    if not intra and present != set(state.sections):
+        raise PacketError("bad_flags", f"P frame sections {sorted(present)} differ from its reference's")
+    for kind, n, steps, flag in _KINDS:
+        if header.flags & flag:
+            _decode_section(coder, state, kind, n, steps, intra, fields)
+    return state, fields
+
+
+def _decode_mask(coder: BinaryDecoder, models: _Models, n: int, kind: str) -> npt.NDArray[np.bool_]:
+    mask = np.zeros(n, bool)
+    end = 0
+    n_runs = coder.uint(models.misc)
+    if n_runs > n:
+        raise PacketError("bad_field", f"{kind} mask of {n_runs} runs over {n} parameters")
+    for _ in range(n_runs):
+        start = end + coder.uint(models.misc)
+        end = start + coder.uint(models.misc) + 1
+        if end > n:
+            raise PacketError("bad_field", f"{kind} mask run ends at {end} > {n} parameters")
+        mask[start:end] = True
+    return mask
+
+
+def _decode_section(
+    coder: BinaryDecoder,
+    state: _State,
+    kind: str,
+    n: int,
+    steps: npt.NDArray[np.int64],
+    intra: bool,
+    fields: dict[str, object],
+) -> None:
+    models = _MODELS
+    if intra:
+        scale = coder.uint(models.misc)
+        if not 1 <= scale <= MAX_QUANT_SCALE:
+            raise PacketError("bad_field", f"{kind} quantiser scale {scale} (must be 1-{MAX_QUANT_SCALE})")
+        mask = _decode_mask(coder, models, n, kind)
+        section = _Section(np.zeros(n, np.int64), mask, scale, np.ones(n, np.int64))
+        linked = _linked_predictions(state, scale) if kind == "fap" else {}
+        for i in np.flatnonzero(mask).tolist():
+            if i in linked:
+                section.q[i] = linked[i] + coder.sint(models.linked)
+            else:
+                section.q[i] = coder.sint(models.intra[kind])
+    else:
+        section = state.sections[kind]
+        if coder.bit(models.mask_changed):
+            section.mask = _decode_mask(coder, models, n, kind)
+        residual_models = models.residual[kind]
+        linked = _linked_predictions(state, section.scale) if kind == "fap" else {}
+        for i in np.flatnonzero(section.mask).tolist():
+            if i in linked:
+                section.q[i] = linked[i] + coder.sint(models.linked)
+            else:
+                difference = coder.sint(residual_models[section.bucket[i]])
+                section.bucket[i] = _bucket(difference)
+                section.q[i] += difference
+    values = np.where(section.mask, section.q * steps * section.scale, 0)
+    if np.abs(values).max(initial=0) > MAX_ABS_VALUE:
+        raise PacketError("bad_field", f"a decoded {kind} value exceeds |{MAX_ABS_VALUE}|")
+    state.sections[kind] = section
+    fields[f"{kind}_values"], fields[f"{kind}_mask"] = values, section.mask.copy()
+    if kind == "fap":
+        viseme, expression = np.zeros(4, np.int64), np.zeros(6, np.int64)
+        if section.mask[0]:
+            if intra or coder.bit(models.fap12_same):
+                v = coder.bits(16)
+                viseme[:] = (v >> 12, (v >> 8) & 0xF, (v >> 1) & 0x7F, v & 1)
+            else:
+                viseme[:] = state.viseme
+            state.viseme = viseme
+        if section.mask[1]:
+            if intra or coder.bit(models.fap12_same):
+                e = coder.bits(24)
+                expression[:] = (
+                    e >> 21,
+                    (e >> 10) & 0xFF,
+                    (e >> 18) & 0x7,
+                    (e >> 2) & 0xFF,
+                    (e >> 1) & 1,
+                    e & 1,
+                )
+            else:
+                expression[:] = state.expression
+            state.expression = expression
+        fields["viseme"], fields["expression"] = viseme.copy(), expression.copy()

@@ -8,7 +8,9 @@ buffer is full or the oldest has waited ``max_delay_s``; the skipped sequence nu
 Output never goes backwards: a packet behind the last delivered frame is a duplicate (if seen in
 the last 64) or late (reordered) and is dropped. An intra frame with a new stream id, or far behind
 the current sequence, is a sender restart and resets the stream. Predictive frames whose reference
-is missing are dropped until the next intra frame. Memory is fixed: the receive buffer, the jitter
+is missing are dropped until the next intra frame; a P frame carries 8 bits of its sequence number
+and a check byte over the full number and the stream id, so one of an old stream (or from more
+than 128 frames away) fails the check and counts as "bad_crc". Memory is fixed: the receive buffer, the jitter
 slots, a 64-bit seen window and counters.
 """
 
@@ -22,7 +24,9 @@ from dataclasses import dataclass, field
 
 from retarget.exceptions import RetargetError
 from retarget.net.codec import (
+    DEFAULT_INTRA_INTERVAL,
     DEFAULT_MAX_PACKET_BYTES,
+    DEFAULT_QUANT_SCALE,
     REASONS,
     FbaDecoder,
     FbaEncoder,
@@ -54,8 +58,8 @@ class StreamStats:
         received: datagrams read.
         bytes: bytes read.
         decoded: frames decoded and returned.
-        dropped: reason -> datagrams dropped: the codec's reasons plus "duplicate", "late",
-            "stale_stream".
+        dropped: reason -> datagrams dropped: the codec's reasons plus "duplicate" and "late" (a
+            P frame of an old stream fails its check byte: "bad_crc").
         lost: sequence numbers skipped (never arrived in time).
         duplicates: datagrams whose sequence number was already received.
         reordered: datagrams arriving after a higher sequence number of the same stream.
@@ -65,9 +69,7 @@ class StreamStats:
     received: int = 0
     bytes: int = 0
     decoded: int = 0
-    dropped: dict[str, int] = field(
-        default_factory=lambda: dict.fromkeys((*REASONS, "duplicate", "late", "stale_stream"), 0)
-    )
+    dropped: dict[str, int] = field(default_factory=lambda: dict.fromkeys((*REASONS, "duplicate", "late"), 0))
     lost: int = 0
     duplicates: int = 0
     reordered: int = 0
@@ -93,8 +95,8 @@ class FbaSender:
         host: str,
         port: int,
         *,
-        intra_interval: int = 25,
-        quant_scale: int = 1,
+        intra_interval: int = DEFAULT_INTRA_INTERVAL,
+        quant_scale: int = DEFAULT_QUANT_SCALE,
         stream_id: int | None = None,
         max_packet_bytes: int = DEFAULT_MAX_PACKET_BYTES,
     ) -> None:
@@ -242,16 +244,18 @@ class FbaReceiver:
         self.stats.received += 1
         self.stats.bytes += len(packet)
         try:
-            header = parse_header(packet, max_packet_bytes=self.max_packet_bytes)
+            header = parse_header(
+                packet, max_packet_bytes=self.max_packet_bytes, stream_id=self._stream, near_seq=self._highest
+            )
         except PacketError as err:
             self._drop(err.reason)
             return
-        if header.stream_id != self._stream or self._next is None:
-            if not header.intra:
-                self._drop("stale_stream" if self._stream is not None else "missing_reference")
-                return
-            self._restart(header, frames)
-        elif header.intra and seq_delta(header.seq, self._next) < -RESTART_WINDOW:
+        # a P frame passed its check against the current stream: only intra frames restart it
+        if header.intra and (
+            header.stream_id != self._stream
+            or self._next is None
+            or seq_delta(header.seq, self._next) < -RESTART_WINDOW
+        ):
             self._restart(header, frames)
         self._track(header, bytes(packet), frames)
 
