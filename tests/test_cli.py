@@ -159,3 +159,9 @@ def test_run_behaviour_options_are_checked(tmp_path):
     assert_one_line_error(run("run", "x.mp4", "--gesture", "greeting"), r"NAME@SECONDS")
     assert_one_line_error(run("run", "x.mp4", "--expression", "smug:0.5"), r"unknown expression 'smug'")
     assert_one_line_error(run("run", "x.mp4", "--gesture", "moonwalk@1"), r"unknown gesture 'moonwalk'")
+
+
+def test_send_needs_a_destination_and_receive_refuses_wss(tmp_path):
+    assert_one_line_error(run("send", str(tmp_path / "clip.mp4")), r"--to HOST:PORT .* --ws HOST:PORT")
+    result = run("receive", "--from", "wss://127.0.0.1:9/fba", "--out", str(tmp_path / "r"))
+    assert_one_line_error(result, r"TLS")

@@ -91,3 +91,42 @@ def test_receive_refuses_a_remote_bind_without_the_flag(tmp_path):
     )
     assert result.returncode != 0 and "Traceback" not in result.stderr
     assert "allow" in result.stderr.splitlines()[-1].lower()
+
+
+def test_websocket_stream_reaches_a_client_joining_before_the_first_frame(tmp_path, shared_data):
+    import time
+
+    avatar = load_avatar()
+    streamer = FrameStreamer(avatar, None, None, ws_listen=("127.0.0.1", 0))
+    assert streamer.websocket is not None
+    outcome: dict = {}
+
+    def listen() -> None:
+        outcome["result"] = receive(
+            streamer.websocket.url, tmp_path / "received", idle_timeout_s=3.0, render=False
+        )
+
+    thread = threading.Thread(target=listen, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 10
+    while streamer.websocket.clients < 1 and time.monotonic() < deadline:
+        streamer.websocket.pump(0.05)
+    assert streamer.websocket.clients == 1
+    try:
+        sent = run(
+            shared_data / "video/head_nodding.mp4",
+            tmp_path / "sent",
+            render=False,
+            max_frames=60,
+            on_frame=streamer,
+        )
+    finally:
+        streamer.close()  # close 1001: the receiver ends without waiting for its idle timeout
+    thread.join(30)
+    result = outcome["result"]
+    assert result.frames == sent.frames == 60 and result.stats.dropped_total == 0
+    ours = read_bap(tmp_path / "sent" / "animation.bap")
+    theirs = read_bap(tmp_path / "received" / "animation.bap")
+    half_step = np.array([b.quant_step for b in BAPS], dtype=float) * streamer._ws_encoder.quant_scale / 2
+    animated = ours.mask[0]
+    assert np.all(np.abs(ours.values - theirs.values)[:, animated] <= half_step[animated])

@@ -20,6 +20,7 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 from retarget import __version__  # noqa: E402
 from retarget.exceptions import RetargetError  # noqa: E402
+from retarget.net.codec import DEFAULT_INTRA_INTERVAL, DEFAULT_QUANT_SCALE  # noqa: E402
 from tracking.exceptions import TrackingError  # noqa: E402
 
 logger = logging.getLogger("retarget")
@@ -136,7 +137,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise RetargetError("give a VIDEO file or --camera N")
     live = isinstance(source, int)
     streamer = None
-    if getattr(args, "to", None) or getattr(args, "vmc", None):
+    if args.command == "send" and not (args.to or args.ws):
+        raise RetargetError("retarget send needs --to HOST:PORT (UDP) and/or --ws HOST:PORT (WebSocket)")
+    if getattr(args, "to", None) or getattr(args, "vmc", None) or getattr(args, "ws", None):
         from retarget.avatar import load_avatar
         from retarget.streaming import FrameStreamer, parse_address
 
@@ -144,7 +147,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
             load_avatar(),
             parse_address(args.to) if args.to else None,
             parse_address(args.vmc) if args.vmc else None,
+            ws_listen=parse_address(args.ws) if args.ws else None,
+            allow_remote=args.allow_remote,
+            quant_scale=args.quant_scale,
+            intra_interval=args.intra_interval,
         )
+        if streamer.websocket is not None:
+            print(f"serving the FBA stream to WebSocket clients at {streamer.websocket.url}", file=sys.stderr)
     try:
         result = run(
             source,
@@ -175,11 +184,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_receive(args: argparse.Namespace) -> int:
     from retarget.streaming import parse_address, receive
 
-    listen = parse_address(args.listen)
-    print(
-        f"listening on {listen[0]}:{listen[1]} (stops {args.idle_timeout:g} s after the stream ends)",
-        file=sys.stderr,
-    )
+    if args.source:
+        from retarget.net.websocket import parse_url
+
+        parse_url(args.source)  # a bad URL fails before the "receiving" line
+    listen: tuple[str, int] | str = args.source or parse_address(args.listen)
+    where = listen if isinstance(listen, str) else f"{listen[0]}:{listen[1]}"
+    print(f"receiving from {where} (stops {args.idle_timeout:g} s after the stream ends)", file=sys.stderr)
     result = receive(
         listen,
         args.out,
@@ -308,18 +319,49 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--expression", metavar="NAME:INTENSITY", help="e.g. joy:0.6 (0-1)")
     run.add_argument("--audio", metavar="WAV", help="speech for the lips (visemes), a WAV file")
     run.add_argument("--vmc", metavar="HOST:PORT", help="also send the pose as VMC (OSC/UDP)")
-    run.set_defaults(func=_cmd_run, to=None)
+    run.set_defaults(
+        func=_cmd_run,
+        to=None,
+        ws=None,
+        allow_remote=False,
+        quant_scale=DEFAULT_QUANT_SCALE,
+        intra_interval=DEFAULT_INTRA_INTERVAL,
+    )
 
     send = sub.add_parser("send", help="run on a video or camera and send FBA packets (and VMC)")
     for action in run._actions:  # the same options as run
         if action.dest not in ("help",):
             send._add_action(action)
-    send.add_argument("--to", required=True, metavar="HOST:PORT", help="where to send the FBA stream")
+    send.add_argument("--to", metavar="HOST:PORT", help="where to send the FBA stream (UDP)")
+    send.add_argument(
+        "--ws", metavar="HOST:PORT", help="also serve the FBA stream to WebSocket clients (browsers) at /fba"
+    )
+    send.add_argument("--allow-remote", action="store_true", help="let --ws listen on a non-loopback address")
+    send.add_argument(
+        "--quant-scale",
+        type=int,
+        default=DEFAULT_QUANT_SCALE,
+        metavar="Q",
+        help="FBA quantiser 1-31 [default: %(default)s]",
+    )
+    send.add_argument(
+        "--intra-interval",
+        type=int,
+        default=DEFAULT_INTRA_INTERVAL,
+        metavar="N",
+        help="an intra frame every N frames; lower recovers faster from loss [default: %(default)s]",
+    )
     send.set_defaults(func=_cmd_run)
 
     receive = sub.add_parser("receive", help="receive an FBA stream; write BAP/FAP and avatar.mp4")
     receive.add_argument(
         "--listen", default="127.0.0.1:9000", metavar="HOST:PORT", help="[default: %(default)s]"
+    )
+    receive.add_argument(
+        "--from",
+        dest="source",
+        metavar="ws://HOST:PORT/fba",
+        help="connect to a sender's WebSocket instead of listening for UDP",
     )
     receive.add_argument("--allow-remote", action="store_true", help="bind a non-loopback address")
     receive.add_argument("--out", default="out/received", help="[default: %(default)s]")

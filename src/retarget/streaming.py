@@ -1,9 +1,11 @@
 """``retarget send`` and ``retarget receive``: only animation parameters travel (the paper's point).
 
-The sender runs the whole pipeline and sends one FBA packet per frame (:mod:`retarget.net`), and
-optionally the pose as VMC over OSC for VTuber apps. The receiver listens (loopback unless told
-otherwise), decodes, and writes ``animation.bap``/``animation.fap`` and ``avatar.mp4``: the same
-chain as ``retarget play`` from FBA frames onward; nothing on this side needs the tracker.
+The sender runs the whole pipeline and sends one FBA packet per frame (:mod:`retarget.net`) over
+UDP and/or serves it to WebSocket clients (browsers; a client joining gets an intra frame at
+once), and optionally the pose as VMC over OSC for VTuber apps. The receiver listens for UDP
+(loopback unless told otherwise) or connects to a sender's WebSocket, decodes, and writes
+``animation.bap``/``animation.fap`` and ``avatar.mp4``: the same chain as ``retarget play`` from
+FBA frames onward; nothing on this side needs the tracker.
 """
 
 from __future__ import annotations
@@ -21,7 +23,21 @@ from retarget.avatar import Avatar, load_avatar
 from retarget.exceptions import RetargetError
 from retarget.fba import write_bap, write_fap
 from retarget.fba.conversion import animation_to_poses, fba_map
-from retarget.net import FbaFrame, FbaReceiver, FbaSender, StreamStats, VmcSender, animations_from_frames
+from retarget.net import (
+    FbaDecoder,
+    FbaEncoder,
+    FbaFrame,
+    FbaReceiver,
+    FbaSender,
+    PacketError,
+    StreamClosedError,
+    StreamStats,
+    VmcSender,
+    WebSocketBroadcaster,
+    WebSocketReceiver,
+    animations_from_frames,
+)
+from retarget.net.codec import DEFAULT_INTRA_INTERVAL, DEFAULT_QUANT_SCALE
 
 logger = logging.getLogger(__name__)
 
@@ -35,13 +51,40 @@ def parse_address(text: str, *, default_host: str = "127.0.0.1") -> tuple[str, i
 
 
 class FrameStreamer:
-    """A ``run(on_frame=...)`` callback sending each frame as FBA (and, optionally, VMC)."""
+    """A ``run(on_frame=...)`` callback sending each frame as FBA (UDP and/or WebSocket) and VMC.
 
-    def __init__(self, avatar: Avatar, fba_to: tuple[str, int] | None, vmc_to: tuple[str, int] | None):
+    Args:
+        avatar: the avatar.
+        fba_to: UDP destination of the FBA stream, or ``None``.
+        vmc_to: UDP destination of VMC (OSC), or ``None``.
+        ws_listen: serve the FBA stream to WebSocket clients (browsers) on this (host, port).
+        allow_remote: let ``ws_listen`` bind a non-loopback address.
+        quant_scale, intra_interval: the FBA encoder's settings (see :class:`~retarget.net.FbaEncoder`).
+    """
+
+    def __init__(
+        self,
+        avatar: Avatar,
+        fba_to: tuple[str, int] | None,
+        vmc_to: tuple[str, int] | None,
+        *,
+        ws_listen: tuple[str, int] | None = None,
+        allow_remote: bool = False,
+        quant_scale: int = DEFAULT_QUANT_SCALE,
+        intra_interval: int = DEFAULT_INTRA_INTERVAL,
+    ):
         self.avatar = avatar
         self._map = fba_map(avatar)
-        self.sender = FbaSender(*fba_to) if fba_to else None
+        self.sender = None
+        if fba_to:
+            self.sender = FbaSender(*fba_to, quant_scale=quant_scale, intra_interval=intra_interval)
         self.vmc = VmcSender(vmc_to[0], vmc_to[1], avatar) if vmc_to else None
+        self.websocket = None
+        if ws_listen is not None:
+            self.websocket = WebSocketBroadcaster(ws_listen[0], ws_listen[1], allow_remote=allow_remote)
+            # its own encoder: a client joining gets an intra frame at once
+            self._ws_encoder = FbaEncoder(quant_scale=quant_scale, intra_interval=intra_interval)
+            self._ws_opened = 0
         self.frames = 0
         self.bytes = 0
 
@@ -56,13 +99,22 @@ class FrameStreamer:
         )
         if self.sender is not None:
             self.bytes += self.sender.send(frame)
+        if self.websocket is not None:
+            self.websocket.pump()
+            if self.websocket.stats.opened > self._ws_opened:
+                self._ws_opened = self.websocket.stats.opened
+                self._ws_encoder.force_intra()
+            packet = self._ws_encoder.encode(frame)
+            self.websocket.send(packet)
+            if self.sender is None:
+                self.bytes += len(packet)
         if self.vmc is not None:
             self.vmc.send(qpos, fap=frame, time_s=time_s)
         self.frames += 1
 
     def close(self) -> None:
         """Close the sockets."""
-        for item in (self.sender, self.vmc):
+        for item in (self.sender, self.vmc, self.websocket):
             if item is not None:
                 item.close()
 
@@ -83,7 +135,7 @@ class ReceiveResult:
 
 
 def receive(
-    listen: tuple[str, int],
+    listen: tuple[str, int] | str,
     out_dir: str | Path,
     *,
     allow_remote: bool = False,
@@ -97,7 +149,8 @@ def receive(
     """Receive an FBA stream until ``duration_s`` passes or the sender is quiet for ``idle_timeout_s``.
 
     Args:
-        listen: (host, port) to bind; port 0 picks a free one (reported through ``on_ready``).
+        listen: (host, port) to bind for UDP (port 0 picks a free one, reported through
+            ``on_ready``), or a ``ws://HOST:PORT/fba`` URL of a sender serving WebSocket clients.
         out_dir: where ``animation.bap``, ``animation.fap`` and ``avatar.mp4`` go.
         allow_remote: bind a non-loopback address.
         fps: frame rate of the written files [Hz].
@@ -112,26 +165,14 @@ def receive(
     avatar = avatar or load_avatar()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    frames: list[FbaFrame] = []
-    with FbaReceiver(listen[0], listen[1], allow_remote=allow_remote) as receiver:
-        if on_ready is not None:
-            on_ready(receiver.port)
-        start = time.monotonic()
-        last = None
-        while True:
-            got = receiver.poll(0.05)
-            now = time.monotonic()
-            if got:
-                frames += got
-                last = now
-            if duration_s is not None and now - start >= duration_s:
-                break
-            if last is not None and now - last >= idle_timeout_s:
-                break
-        frames += receiver.flush()
-        stats = receiver.stats
+    if isinstance(listen, str):
+        frames, stats = _receive_websocket(listen, duration_s, idle_timeout_s)
+        where = listen
+    else:
+        frames, stats = _receive_udp(listen, allow_remote, duration_s, idle_timeout_s, on_ready)
+        where = f"{listen[0]}:{listen[1]}"
     if not frames:
-        raise RetargetError(f"no FBA frames arrived on {listen[0]}:{listen[1]}")
+        raise RetargetError(f"no FBA frames arrived from {where}")
     bap, fap = animations_from_frames(frames, fps=fps, name="received")
     files: list[Path] = []
     if bap is not None:
@@ -143,3 +184,70 @@ def receive(
         result = play(files, out=out / "avatar.mp4", avatar=avatar)
         files.append(result.video)  # type: ignore[arg-type]
     return ReceiveResult(frames=len(frames), stats=stats, files=tuple(files))
+
+
+def _until(
+    duration_s: float | None, idle_timeout_s: float, poll: Callable[[], list[FbaFrame] | None]
+) -> list[FbaFrame]:
+    """Poll until ``duration_s``, ``idle_timeout_s`` after the last frame, or ``poll`` says the end (None)."""
+    frames: list[FbaFrame] = []
+    start = time.monotonic()
+    last = None
+    while True:
+        got = poll()
+        if got is None:
+            return frames
+        now = time.monotonic()
+        if got:
+            frames += got
+            last = now
+        if duration_s is not None and now - start >= duration_s:
+            return frames
+        if last is not None and now - last >= idle_timeout_s:
+            return frames
+
+
+def _receive_udp(
+    listen: tuple[str, int],
+    allow_remote: bool,
+    duration_s: float | None,
+    idle_timeout_s: float,
+    on_ready: Callable[[int], None] | None,
+) -> tuple[list[FbaFrame], StreamStats]:
+    with FbaReceiver(listen[0], listen[1], allow_remote=allow_remote) as receiver:
+        if on_ready is not None:
+            on_ready(receiver.port)
+        frames = _until(duration_s, idle_timeout_s, lambda: receiver.poll(0.05))
+        return frames + receiver.flush(), receiver.stats
+
+
+def _receive_websocket(
+    url: str, duration_s: float | None, idle_timeout_s: float
+) -> tuple[list[FbaFrame], StreamStats]:
+    """TCP neither loses nor reorders: decode in arrival order; skip P frames until the first intra."""
+    stats = StreamStats()
+    decoder = FbaDecoder()
+
+    with WebSocketReceiver(url) as client:
+
+        def poll() -> list[FbaFrame] | None:
+            try:
+                packet = client.recv(0.05)
+            except StreamClosedError as err:
+                if err.code in (1000, 1001):  # normal end / sender going away
+                    return None
+                raise
+            if packet is None:
+                return []
+            stats.received += 1
+            stats.bytes += len(packet)
+            try:
+                frame = decoder.decode(packet)
+            except PacketError as err:
+                stats.dropped[err.reason] += 1
+                return []
+            stats.decoded += 1
+            return [frame]
+
+        frames = _until(duration_s, idle_timeout_s, poll)
+    return frames, stats

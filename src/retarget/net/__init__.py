@@ -1,4 +1,4 @@
-"""Sending animation, not video: the FBA packet codec, UDP transport, VMC output and bandwidth."""
+"""Sending animation, not video: the FBA packet codec, UDP and WebSocket transports, VMC, bandwidth."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from retarget.net.codec import (
 )
 from retarget.net.udp import FbaReceiver, FbaSender, StreamError, StreamStats
 from retarget.net.vmc import VmcError, VmcPoser, VmcSender
+from retarget.net.websocket import StreamClosedError, WebSocketBroadcaster, WebSocketReceiver
 
 __all__ = [
     "FbaDecoder",
@@ -22,11 +23,14 @@ __all__ = [
     "FbaSender",
     "MissingReferenceError",
     "PacketError",
+    "StreamClosedError",
     "StreamError",
     "StreamStats",
     "VmcError",
     "VmcPoser",
     "VmcSender",
+    "WebSocketBroadcaster",
+    "WebSocketReceiver",
     "animations_from_frames",
     "frames_from_animations",
 ]
