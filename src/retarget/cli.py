@@ -124,7 +124,9 @@ def _behaviour_layers(args: argparse.Namespace):  # noqa: ANN202
         name, at = _parse_gesture_at(text)
         gestures.append((load_gesture(name, avatar=avatar), at))
     expression = parse_expression(args.expression) if args.expression else None
-    return BehaviourLayers(avatar, gestures=gestures, expression=expression, audio=args.audio)
+    return BehaviourLayers(
+        avatar, gestures=gestures, expression=expression, audio=args.audio, microphone=args.microphone
+    )
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -136,6 +138,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if source is None:
         raise RetargetError("give a VIDEO file or --camera N")
     live = isinstance(source, int)
+    if args.microphone is not None and not live:
+        raise RetargetError(
+            "--microphone needs --camera N (a live run); for a video file give its speech with --audio WAV"
+        )
     streamer = None
     if args.command == "send" and not (args.to or args.ws):
         raise RetargetError("retarget send needs --to HOST:PORT (UDP) and/or --ws HOST:PORT (WebSocket)")
@@ -318,6 +324,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--expression", metavar="NAME:INTENSITY", help="e.g. joy:0.6 (0-1)")
     run.add_argument("--audio", metavar="WAV", help="speech for the lips (visemes), a WAV file")
+    run.add_argument(
+        "--microphone",
+        nargs="?",
+        const="pulse:default",
+        default=None,
+        metavar="DEVICE",
+        help="live speech for the lips (with --camera): an ffmpeg device FORMAT:INPUT, e.g. "
+        "pulse:default, oss:/dev/dsp, file:speech.wav [default: %(const)s]",
+    )
     run.add_argument("--vmc", metavar="HOST:PORT", help="also send the pose as VMC (OSC/UDP)")
     run.set_defaults(
         func=_cmd_run,

@@ -38,6 +38,8 @@ from retarget.avatar import Avatar, load_avatar
 from retarget.behaviours.audio import read_wav
 from retarget.behaviours.gestures import Gesture
 from retarget.behaviours.idle import IdleSettings
+from retarget.behaviours.live_visemes import MicrophoneVisemes
+from retarget.behaviours.microphone import Microphone
 from retarget.behaviours.mixer import BehaviourMixer
 from retarget.behaviours.visemes import visemes_from_audio
 from retarget.config import RunConfig
@@ -236,6 +238,8 @@ def run(
         if renderer is not None:
             renderer.close()
         raise
+    finally:
+        behaviours.close()  # stops a microphone
     if pipeline is None or not observations:
         raise RetargetError(f"{source}: no frames could be read (empty or not a video)")
     if not any(o.head.state.value != "lost" for o in observations):
@@ -274,7 +278,14 @@ class BehaviourLayers:
         viseme_faps: (n_frames, 68) mouth FAPs from speech, indexed by frame; ``None`` for none.
         audio: a speech WAV instead of ``viseme_faps``: read now (a bad file fails before the
             run), turned into visemes by :meth:`start` at the video's frame rate.
+        microphone: live speech instead: an ffmpeg capture device ``FORMAT:INPUT`` (see
+            :class:`~retarget.behaviours.microphone.Microphone`), opened now (no microphone
+            fails before the camera opens), analysed frame by frame; :meth:`close` stops it.
         seed: idle behaviour seed.
+
+    Raises:
+        RetargetError: both ``audio`` and ``microphone``.
+        AudioError: the WAV cannot be read, or the microphone cannot be opened.
     """
 
     def __init__(
@@ -285,8 +296,11 @@ class BehaviourLayers:
         expression: tuple[int, int] | None = None,
         viseme_faps: npt.NDArray[np.float64] | None = None,
         audio: str | Path | None = None,
+        microphone: str | None = None,
         seed: int = 0,
     ) -> None:
+        if audio is not None and microphone is not None:
+            raise RetargetError("give speech as a WAV file or from a microphone, not both")
         self.mixer = BehaviourMixer(avatar, idle=IdleSettings(seed=seed))
         for gesture, at_s in gestures:
             self.mixer.trigger(gesture, at_s)
@@ -294,12 +308,16 @@ class BehaviourLayers:
             self.mixer.set_expression(*expression)
         self.viseme_faps = viseme_faps
         self._audio = read_wav(audio) if audio is not None else None
+        self._microphone = Microphone(microphone) if microphone is not None else None
+        self._live_mouth: MicrophoneVisemes | None = None
         self._frame = 0
 
     def start(self, fps: float) -> None:
         """Called once the video's frame rate is known: align the speech with the frames."""
         if self._audio is not None and self.viseme_faps is None:
             self.viseme_faps = visemes_from_audio(self._audio, fps=fps).faps.astype(np.float64)
+        if self._microphone is not None:
+            self._live_mouth = MicrophoneVisemes(self._microphone, fps)
 
     def mix(self, pose: PoseFrame, obs) -> npt.NDArray[np.float64]:  # noqa: ANN001 - an Observation
         """The final pose of one frame."""
@@ -307,10 +325,17 @@ class BehaviourLayers:
         if obs.head.state.value != "lost":
             parts.add("head")
         faps = None
-        if self.viseme_faps is not None and self._frame < len(self.viseme_faps):
+        if self._live_mouth is not None:
+            faps = self._live_mouth.faps_now()
+        elif self.viseme_faps is not None and self._frame < len(self.viseme_faps):
             faps = self.viseme_faps[self._frame]
         self._frame += 1
         return self.mixer.mix(pose.time_s, live_qpos=pose.qpos, live_parts=parts, viseme_faps=faps)
+
+    def close(self) -> None:
+        """Stop the microphone, if any (idempotent)."""
+        if self._microphone is not None:
+            self._microphone.close()
 
 
 def _calibrate(source: str | Path, config: RunConfig, avatar: Avatar, max_frames: int | None):  # noqa: ANN202

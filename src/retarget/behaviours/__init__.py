@@ -4,6 +4,8 @@
 - :mod:`~retarget.behaviours.idle`: blinks and slight head motion when tracking is off.
 - :mod:`~retarget.behaviours.expressions`: the six MPEG-4 expressions as low-level FAPs.
 - :mod:`~retarget.behaviours.visemes`: visemes and mouth FAPs from speech audio.
+- :mod:`~retarget.behaviours.microphone` and :mod:`~retarget.behaviours.live_visemes`: live
+  speech from a microphone (through ffmpeg), visemes frame by frame as it arrives.
 - :mod:`~retarget.behaviours.mixer`: the layering: live > gesture > idle; the face adds up.
 """
 
@@ -13,6 +15,8 @@ from retarget.behaviours.audio import Audio, AudioError, AudioFormatError, audio
 from retarget.behaviours.expressions import EXPRESSION_FAPS, expression_faps, parse_expression
 from retarget.behaviours.gestures import Gesture, GestureError, builtin_gestures, load_gesture
 from retarget.behaviours.idle import IdleBehaviour, IdleSettings
+from retarget.behaviours.live_visemes import LiveViseme, LiveVisemes, MicrophoneVisemes, replay_live
+from retarget.behaviours.microphone import Microphone
 from retarget.behaviours.mixer import PARTS, BehaviourMixer
 from retarget.behaviours.visemes import (
     MOUTH_FAP_IDS,
@@ -37,6 +41,10 @@ __all__ = [
     "GestureError",
     "IdleBehaviour",
     "IdleSettings",
+    "LiveViseme",
+    "LiveVisemes",
+    "Microphone",
+    "MicrophoneVisemes",
     "VisemeSettings",
     "VisemeTrack",
     "audio_from_samples",
@@ -45,6 +53,7 @@ __all__ = [
     "load_gesture",
     "parse_expression",
     "read_wav",
+    "replay_live",
     "visemes_from_audio",
     "visemes_from_samples",
     "visemes_from_wav",

@@ -341,16 +341,49 @@ def analyse(audio: Audio, *, hop_s: float = HOP_S) -> AcousticFrames:
     """Measure the features of :class:`AcousticFrames` every ``hop_s`` [s] from t = 0."""
     x, rate = audio.samples, audio.sample_rate
     times = np.arange(0.0, audio.duration_s + 1e-9, hop_s)
+    low_rate, y, emphasised = _lpc_signals(x, rate)
+    parts = [
+        _features(x, rate, y, emphasised, low_rate, times[k : k + _CHUNK], times[k : k + _CHUNK])
+        for k in range(0, times.size, _CHUNK)
+    ]
+    return _frames(times, rate, parts)
+
+
+def analyse_at(
+    x: npt.NDArray[np.float64], rate: float, times_s: npt.ArrayLike, *, first_sample: int = 0
+) -> AcousticFrames:
+    """The features :func:`analyse` measures for a whole stream, at some of its frames only.
+
+    For live audio: ``x`` is a chunk of a longer stream that starts at the stream's sample
+    ``first_sample`` (a whole sample at the LPC rate too, so that its resampling lines up with the
+    whole stream's); ``times_s`` are stream times [s]. Each window starts on the sample it starts
+    on in the analysis of the whole stream: the times given to the window functions are a quarter
+    sample past that sample, clear of ``rint``'s ties (at the LPC rate, 10 ms is 110.25 samples).
+    """
+    times = np.asarray(times_s, dtype=np.float64)
+    low_rate, y, emphasised = _lpc_signals(x, rate)
+    at_x = (np.rint(times * rate) - first_sample + 0.25) / rate
+    at_low = (np.rint(times * low_rate) - round(first_sample * low_rate / rate) + 0.25) / low_rate
+    return _frames(times, rate, [_features(x, rate, y, emphasised, low_rate, at_x, at_low)])
+
+
+def _lpc_signals(x: npt.NDArray[np.float64], rate: float):  # noqa: ANN202
+    """The LPC rate, the signal at that rate and its pre-emphasised copy."""
     low_rate = min(rate, LPC_RATE_HZ)
     y = resample(x, rate, low_rate) if rate > LPC_RATE_HZ else x
     emphasised = np.append(y[:1], y[1:] - math.exp(-2 * math.pi * 50.0 / low_rate) * y[:-1])
-    parts = []
-    for start in range(0, times.size, _CHUNK):
-        chunk = times[start : start + _CHUNK]
-        energy, zcr, centroid, band_db = _spectral(x, rate, chunk)
-        voicing, f0 = _pitch(y, low_rate, chunk)
-        voicing[energy < VOICING_MIN_DB] = 0.0
-        parts.append((energy, zcr, centroid, band_db, voicing, f0, _formants(emphasised, low_rate, chunk)))
+    return low_rate, y, emphasised
+
+
+def _features(x, rate, y, emphasised, low_rate, at_x, at_low):  # noqa: ANN001, ANN202
+    """Every feature at the window times ``at_x`` (of ``x``) and ``at_low`` (of ``y``)."""
+    energy, zcr, centroid, band_db = _spectral(x, rate, at_x)
+    voicing, f0 = _pitch(y, low_rate, at_low)
+    voicing[energy < VOICING_MIN_DB] = 0.0
+    return energy, zcr, centroid, band_db, voicing, f0, _formants(emphasised, low_rate, at_low)
+
+
+def _frames(times: npt.NDArray[np.float64], rate: float, parts: list) -> AcousticFrames:  # type: ignore[type-arg]
     energy, zcr, centroid, band_db, voicing, f0, formants = (
         np.concatenate(c) for c in zip(*parts, strict=True)
     )
@@ -475,8 +508,13 @@ class VoiceActivity(NamedTuple):
     threshold_db: float
 
 
-def voice_activity(feats: AcousticFrames, *, margin_db: float, silence_dbfs: float) -> VoiceActivity:
+def voice_activity(
+    feats: AcousticFrames, *, margin_db: float, silence_dbfs: float, floor_db: float | None = None
+) -> VoiceActivity:
     """Energy-and-voicing voice activity detection.
+
+    ``floor_db`` is a noise floor known from earlier audio (live input): the floor used is the
+    lower of it and the lowest 50 ms level of ``feats``.
 
     A frame is active above max(noise floor + ``margin_db``, ``silence_dbfs``); active runs less
     than :data:`MAX_GAP_S` apart form a region, and a region is speech only if it holds at
@@ -486,7 +524,8 @@ def voice_activity(feats: AcousticFrames, *, margin_db: float, silence_dbfs: flo
     hop = feats.times_s[1] - feats.times_s[0] if feats.n > 1 else HOP_S
     power = np.pad(10.0 ** (feats.energy_db / 10.0), 2, mode="edge")
     smoothed = np.lib.stride_tricks.sliding_window_view(power, 5).mean(axis=1)
-    floor_db = float(10.0 * np.log10(max(float(smoothed.min()), 1e-12)))
+    own_floor_db = float(10.0 * np.log10(max(float(smoothed.min()), 1e-12)))
+    floor_db = own_floor_db if floor_db is None else min(float(floor_db), own_floor_db)
     threshold_db = max(floor_db + margin_db, silence_dbfs)
     active = feats.energy_db > threshold_db
     regions: list[list[int]] = []

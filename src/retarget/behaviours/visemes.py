@@ -145,8 +145,8 @@ MOUTH_SHAPES = np.array(
 """(15, 7) mouth shape per viseme at full loudness, columns :data:`MOUTH_COLUMNS` [FAPU]."""
 MOUTH_SHAPES.setflags(write=False)
 
-_COLUMN_FAPS = ((3,), (4, 51), (5, 52), (6, 7, 53, 54), (12, 13, 59, 60), (17,), (16,))
-MOUTH_FAP_IDS: tuple[int, ...] = tuple(sorted(i for ids in _COLUMN_FAPS for i in ids))
+COLUMN_FAPS = ((3,), (4, 51), (5, 52), (6, 7, 53, 54), (12, 13, 59, 60), (17,), (16,))
+MOUTH_FAP_IDS: tuple[int, ...] = tuple(sorted(i for ids in COLUMN_FAPS for i in ids))
 """The low-level FAPs a :class:`VisemeTrack` sets (besides FAP 1)."""
 
 #: (F1, F2) [Hz] of RP English vowels, adult male (Wells 1962), and their viseme.
@@ -317,7 +317,7 @@ def visemes_from_audio(
 ) -> VisemeTrack:
     """Visemes of :class:`~retarget.behaviours.audio.Audio` (the arguments of :func:`visemes_from_wav`)."""
     settings = settings or VisemeSettings()
-    fps = _check_fps(fps)
+    fps = check_fps(fps)
     if audio.samples.size == 0:
         raise AudioError(f"audio {audio.source} holds no samples")
     if n_frames is None:
@@ -327,23 +327,21 @@ def visemes_from_audio(
     feats = analyse(audio)
     vad = voice_activity(feats, margin_db=settings.vad_margin_db, silence_dbfs=settings.silence_dbfs)
     speech, floor_db, threshold_db = vad.speech, vad.floor_db, vad.threshold_db
-    labels = _label_frames(feats, audio, speech, vad.active)
+    labels = label_frames(feats, audio, speech, vad.active)
     times = np.arange(n_frames) / fps
     window_s = max(1.0 / fps, 0.025)
     energy = levels_at(audio, times, window_s)
-    current = _pool(labels, feats.times_s, times, fps)
+    current = pool_labels(labels, feats.times_s, times, fps)
     frame_speech = current > 0
     viseme = _fap1(current, fps, settings.transition_s)
     loud = feats.energy_db[speech]
     reference_db = float(np.percentile(loud, 90)) if loud.size else threshold_db + 20.0
-    level = np.maximum((energy - threshold_db) / max(reference_db - threshold_db, 1.0), 0.0)
-    scale = np.where(energy > threshold_db, LOUDNESS_MIN + (1.0 - LOUDNESS_MIN) * level, 0.0)
-    scale = np.minimum(scale, LOUDNESS_MAX)
+    scale = loudness_scale(energy, threshold_db, reference_db)
     ramp = max(1, round(settings.transition_s * fps))
     for k in range(1, n_frames):  # release: never faster than the blend, no snap at speech end
         scale[k] = max(scale[k], scale[k - 1] - 1.0 / ramp)
     scale *= settings.intensity
-    faps, mask = _mouth_faps(viseme, scale, settings.intensity)
+    faps, mask = mouth_faps(viseme, scale, settings.intensity)
     logger.debug(
         "visemes of %s: noise floor %.1f dBFS, threshold %.1f dBFS, %d of %d frames speech",
         audio.source,
@@ -364,7 +362,26 @@ def visemes_from_audio(
     )
 
 
-def _check_fps(fps: object) -> float:
+def loudness_scale(
+    energy_db: npt.ArrayLike, threshold_db: float, reference_db: float
+) -> npt.NDArray[np.float64]:
+    """Mouth opening factor of frames at ``energy_db`` [dBFS].
+
+    0 at or below the speech threshold, LOUDNESS_MIN just above it, 1 at ``reference_db`` (the
+    90th percentile of speech), at most LOUDNESS_MAX.
+    """
+    energy = np.asarray(energy_db, dtype=np.float64)
+    level = np.maximum((energy - threshold_db) / max(reference_db - threshold_db, 1.0), 0.0)
+    scale = np.where(energy > threshold_db, LOUDNESS_MIN + (1.0 - LOUDNESS_MIN) * level, 0.0)
+    return np.minimum(scale, LOUDNESS_MAX)
+
+
+def check_fps(fps: object) -> float:
+    """``fps`` as a positive float [frames/s].
+
+    Raises:
+        AudioError: not a positive finite number.
+    """
     try:
         value = float(fps)  # type: ignore[arg-type]
     except (TypeError, ValueError):
@@ -375,16 +392,20 @@ def _check_fps(fps: object) -> float:
 
 
 def _nan_median(x: npt.NDArray[np.float64], width: int) -> npt.NDArray[np.float64]:
+    """Running median over ``width`` samples, ignoring NaN (NaN where a window holds none)."""
     pad = width // 2
     padded = np.pad(x, (pad, pad), constant_values=np.nan)
-    windows = np.lib.stride_tricks.sliding_window_view(padded, width)
+    windows = np.sort(np.lib.stride_tricks.sliding_window_view(padded, width), axis=1)  # NaN last
+    finite = np.isfinite(windows).sum(axis=1)
     out = np.full(x.size, np.nan)
-    has = np.any(np.isfinite(windows), axis=1)
-    out[has] = np.nanmedian(windows[has], axis=1)
+    has = finite > 0
+    rows = np.flatnonzero(has)
+    n = finite[has]
+    out[has] = 0.5 * (windows[rows, (n - 1) // 2] + windows[rows, n // 2])
     return out
 
 
-def _label_frames(feats: AcousticFrames, audio: Audio, speech, active):
+def label_frames(feats: AcousticFrames, audio: Audio, speech, active):
     """(n,) viseme per analysis frame (0 outside speech).
 
     ``speech`` marks the speech regions, ``active`` the frames above the speech threshold; the
@@ -556,7 +577,7 @@ def _despeckle(labels: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
     return out
 
 
-def _pool(labels, analysis_times, times, fps: float) -> npt.NDArray[np.int64]:
+def pool_labels(labels, analysis_times, times, fps: float) -> npt.NDArray[np.int64]:
     """The viseme of each video frame: the commonest label in its span, a 20 ms closure first."""
     hop = analysis_times[1] - analysis_times[0] if analysis_times.size > 1 else 0.01
     out = np.zeros(times.size, dtype=np.int64)
@@ -594,7 +615,7 @@ def _fap1(current: npt.NDArray[np.int64], fps: float, transition_s: float) -> np
     return viseme
 
 
-def _mouth_faps(viseme: npt.NDArray[np.int64], scale: npt.NDArray[np.float64], intensity: float):
+def mouth_faps(viseme: npt.NDArray[np.int64], scale: npt.NDArray[np.float64], intensity: float):
     """(n, 68) mouth FAPs [FAPU] and the mask, from FAP 1 and the loudness scale.
 
     p b m takes ``intensity`` instead of the loudness scale: a closure is silent.
@@ -606,7 +627,7 @@ def _mouth_faps(viseme: npt.NDArray[np.int64], scale: npt.NDArray[np.float64], i
     s2 = np.where(closed[:, 1], intensity, scale)[:, None]
     shape = MOUTH_SHAPES[viseme[:, 0]] * s1 * weight + MOUTH_SHAPES[viseme[:, 1]] * s2 * (1.0 - weight)
     faps = np.zeros((n, NUM_FAPS), dtype=np.int64)
-    for column, ids in enumerate(_COLUMN_FAPS):
+    for column, ids in enumerate(COLUMN_FAPS):
         for fap_id in ids:
             faps[:, fap_id - 1] = np.rint(shape[:, column]).astype(np.int64)
     mask = np.zeros((n, NUM_FAPS), dtype=bool)
