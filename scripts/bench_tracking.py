@@ -6,9 +6,16 @@ decoding (one decoder thread, plus the resize where there is one) and tracking
 configuration runs ``--repeats`` times and the fastest pass is shown, since a shared machine's
 timings vary from pass to pass.
 
+One core: OpenCV runs one thread (``cv2.setNumThreads(1)``), FFmpeg decodes with one thread, and
+the last line prints the process's CPU time over its wall time (at most 1.0 when no second core
+was used). ``--cpu N`` also pins the process to CPU ``N`` (Linux); on a shared machine that can be
+slower, as the scheduler can no longer move it off a busy core. The resize writes into one reused
+buffer, as a capture loop would (the frames are identical to a fresh ``cv2.resize``).
+
     python scripts/bench_tracking.py                 # all clips in ../shared/data/video
     python scripts/bench_tracking.py --max-frames 50 --clips comprendpas.mpg
     python scripts/bench_tracking.py --clips /tmp/operator/operator.mp4   # any clip by its path
+    python -m cProfile -s cumtime scripts/bench_tracking.py --sizes 640x480 --repeats 1
 """
 
 from __future__ import annotations
@@ -43,6 +50,7 @@ def bench_clip(path: Path, size: tuple[int, int] | None, max_frames: int | None)
     """Decode and track one clip at one size; per-frame times in milliseconds."""
     tracker = Tracker()
     decode_ms, track_ms = [], []
+    resized = None if size is None else np.empty((size[1], size[0], 3), np.uint8)
     with VideoFileSource(path, threads=1) as source:
         while max_frames is None or len(decode_ms) < max_frames:
             t0 = time.perf_counter()
@@ -50,8 +58,8 @@ def bench_clip(path: Path, size: tuple[int, int] | None, max_frames: int | None)
             if frame is None:
                 break
             image = frame.image
-            if size is not None:
-                image = cv2.resize(image, size, interpolation=cv2.INTER_LINEAR)
+            if resized is not None:
+                image = cv2.resize(image, size, dst=resized, interpolation=cv2.INTER_LINEAR)
             t1 = time.perf_counter()
             tracker.process(image, frame.timestamp_s)
             t2 = time.perf_counter()
@@ -69,6 +77,19 @@ def bench_clip(path: Path, size: tuple[int, int] | None, max_frames: int | None)
     }
 
 
+def _pin_to_one_cpu(cpu: int | None) -> str:
+    """Pin this process to one CPU (Linux); returns what was done, for the table's header."""
+    if cpu is None:
+        return "not pinned"
+    if not hasattr(os, "sched_setaffinity"):
+        raise OSError("this platform cannot pin a process (no os.sched_setaffinity)")
+    allowed = sorted(os.sched_getaffinity(0))
+    if cpu not in allowed:
+        raise ValueError(f"allowed CPUs are {allowed}")
+    os.sched_setaffinity(0, {cpu})
+    return f"pinned to CPU {cpu}"
+
+
 def _cell(values: np.ndarray) -> str:
     return f"{np.median(values):6.2f} {np.percentile(values, 90):6.2f}"
 
@@ -84,13 +105,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--repeats", type=int, default=3, help="passes per clip and size; the fastest is shown"
     )
+    parser.add_argument(
+        "--cpu",
+        type=int,
+        default=None,
+        help="pin the process to this CPU (Linux; default: not pinned)",
+    )
     args = parser.parse_args(argv)
 
     cv2.setNumThreads(1)
     if not args.data.is_dir():
         print(f"no clips: {args.data} does not exist (it is ../shared/data/video)", file=sys.stderr)
         return 2
-    print("# tracking benchmark: one thread (cv2.setNumThreads(1), 1 decoder thread)")
+    try:
+        pinned = _pin_to_one_cpu(args.cpu)
+    except (OSError, ValueError) as err:
+        print(f"cannot pin to CPU {args.cpu}: {err}", file=sys.stderr)
+        return 2
+    print(f"# tracking benchmark: one OpenCV thread (cv2.setNumThreads(1)), 1 decoder thread, {pinned}")
     print(
         f"# {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
         f"OpenCV {cv2.__version__}"
@@ -104,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(header)
     print("-" * len(header))
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     for name in args.clips:
         path = Path(name) if Path(name).is_absolute() else args.data / name
         for label in args.sizes:
@@ -120,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{name:28s} {f'{w}x{h}':>9s} {result['frames']:6d} | {_cell(result['decode'])} | "
                 f"{_cell(result['track'])} | {_cell(result['total'])}"
             )
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    print(f"# process CPU time / wall time: {cpu / max(wall, 1e-9):.2f} (one core: at most 1.00)")
     return 0
 
 

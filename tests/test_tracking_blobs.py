@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tracking import Box, SkinConfig, grow_region, recognise_blobs, skin_mask
-from tracking.blobs import subsample_factor
+from tracking.blobs import Region, subsample_factor
 from tracking.hand_point import hand_point
 from tracking.initialisation import InitConfig, find_person
 from tracking.scene2d import HeadSpec, LimbSpec, render_scene
@@ -123,3 +123,103 @@ def test_far_end_of_a_bare_arm_and_centroid_of_a_hand() -> None:
     region = grow_region(image, blob_map, [hand.label], hand.box.expanded(4), SkinConfig())
     part = hand_point(region, (400.0, 190.0), hand_length_px=50)
     assert part.point == pytest.approx((450, 330), abs=CENTROID_TOL_PX)  # compact: plain centroid
+
+
+def _seeded_skin_reference(
+    image: np.ndarray, blob_map, labels: list[int], roi: Box, stride: int, exclude: list[Box]
+) -> np.ndarray:
+    """The definition of a grown region, pixel by pixel: skin at a sampled pixel whose cell or a
+    neighbouring cell (the one-cell dilation) belongs to one of the blobs, outside ``exclude``."""
+    f = blob_map.factor
+    ys = np.arange(roi.y0, roi.y1, stride)
+    xs = np.arange(roi.x0, roi.x1, stride)
+    skin = skin_mask(
+        np.ascontiguousarray(image[roi.y0 : roi.y1 : stride, roi.x0 : roi.x1 : stride]), SkinConfig()
+    )
+    chosen = np.pad(np.isin(blob_map.labels, labels), 1)
+    h, w = blob_map.labels.shape
+    seeded = np.zeros((h, w), bool)
+    for dy in range(3):
+        for dx in range(3):
+            seeded |= chosen[dy : dy + h, dx : dx + w]
+    keep = (skin > 0) & seeded[np.ix_(ys // f, xs // f)]
+    for box in exclude:
+        keep &= ~(((ys >= box.y0) & (ys < box.y1))[:, None] & ((xs >= box.x0) & (xs < box.x1))[None, :])
+    return keep
+
+
+@pytest.mark.parametrize("max_side_px", [160, 40])  # 40: every box is sampled with a stride
+def test_grown_region_is_the_seeded_skin_test(max_side_px: int) -> None:
+    image = render_scene(
+        (640, 480),
+        head=HeadSpec((320, 120)),
+        right=LimbSpec((200, 330), elbow=(250, 380), shoulder=(270, 250)),
+        left=LimbSpec((450, 335)),
+        noise=6.0,
+        seed=3,
+    )
+    blob_map = recognise_blobs(image, SkinConfig(), factor=4, min_area_px=100)
+    head, arm, hand = (min(blob_map.blobs, key=lambda b: abs(b.centroid[0] - x)) for x in (320, 210, 450))
+    cases = [
+        ([head.label], Box(240, 40, 400, 200), []),
+        ([head.label, hand.label], Box(100, 40, 600, 470), []),
+        ([head.label, arm.label, hand.label], Box(-50, -30, 700, 520), [Box(280, 0, 360, 200)]),
+        ([arm.label], Box(150, 250, 330, 460), [Box(0, 0, 640, 320), Box(0, 0, 190, 480)]),
+    ]
+    strides = []
+    for labels, roi, exclude in cases:
+        region = grow_region(
+            image, blob_map, labels, roi, SkinConfig(), exclude=exclude, max_side_px=max_side_px
+        )
+        s = region.stride
+        strides.append(s)
+        keep = _seeded_skin_reference(image, blob_map, labels, region.roi, s, exclude)
+        np.testing.assert_array_equal(region.mask > 0, keep)
+        rows, cols = np.nonzero(keep)
+        assert len(rows) > 0
+        assert region.area_px == len(rows) * s * s
+        assert region.centroid == pytest.approx(
+            (region.roi.x0 + s * cols.mean(), region.roi.y0 + s * rows.mean()), abs=1e-9
+        )
+        assert region.box == Box(
+            region.roi.x0 + s * cols.min(),
+            region.roi.y0 + s * rows.min(),
+            min(region.roi.x0 + s * (cols.max() + 1), region.roi.x1),
+            min(region.roi.y0 + s * (rows.max() + 1), region.roi.y1),
+        )
+    assert min(strides) > 1 if max_side_px == 40 else min(strides) == 1 < max(strides)
+
+
+def test_region_measures_match_its_pixels() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        h, w = (int(v) for v in rng.integers(1, 60, 2))
+        mask = np.where(rng.random((h, w)) < rng.random() ** 2, 255, 0).astype(np.uint8)
+        stride = int(rng.integers(1, 4))
+        roi = Box(5, 9, 5 + w * stride, 9 + h * stride)
+        region = Region.from_mask(roi, mask[:, ::-1][:, ::-1], stride)  # a (non-contiguous) view
+        rows, cols = np.nonzero(mask)
+        if len(rows) == 0:
+            assert region.is_empty and region.box.is_empty
+            continue
+        assert region.area_px == len(rows) * stride**2
+        assert region.centroid == pytest.approx(
+            (5 + stride * cols.mean(), 9 + stride * rows.mean()), abs=1e-9
+        )
+        assert region.box == Box(
+            5 + stride * cols.min(),
+            9 + stride * rows.min(),
+            5 + stride * (cols.max() + 1),
+            9 + stride * (rows.max() + 1),
+        )
+        same = region.without([Box(0, 0, 3, 3)])  # a box off its pixels removes nothing
+        assert (same.area_px, same.centroid, same.box) == (region.area_px, region.centroid, region.box)
+
+
+def test_box_overlap_agrees_with_intersection() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(2000):
+        a, b = (Box(*(int(v) for v in rng.integers(-5, 15, 4))) for _ in range(2))
+        assert a.overlaps(b) == (not a.intersection(b).is_empty) == b.overlaps(a)
+        assert a.shifted(np.float64(0.5), np.float64(-1.5)) == a.shifted(0.5, -1.5)  # numpy scalars too
+        assert a.expanded(np.float64(2.5)) == a.expanded(2.5)

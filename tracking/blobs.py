@@ -10,11 +10,13 @@ Coordinates follow OpenCV: pixel ``(row i, column j)`` has its centre at ``x = j
   at pixel ``j f + f // 2``), segments skin there, cleans the mask and labels its connected components.
 - :func:`grow_region` segments at full resolution, but only inside a box, and keeps the skin pixels
   that belong to chosen sub-sampled blobs (dilated by one cell): the blobs are the seeds, the
-  full-resolution skin test decides the pixels.
+  full-resolution skin test decides the pixels. The test runs only over the bounding box of the
+  seed cells, the only pixels it can keep.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -105,22 +107,27 @@ class BlobMap:
         sx0, sy0 = max(roi.x0 // f - 1, 0), max(roi.y0 // f - 1, 0)
         sx1 = min(-(-roi.x1 // f) + 1, self.labels.shape[1])
         sy1 = min(-(-roi.y1 // f) + 1, self.labels.shape[0])
-        cells = self.labels[sy0:sy1, sx0:sx1]
-        if len(labels) == 1:
-            sel = (cells == labels[0]).astype(np.uint8)
-        else:
-            sel = np.isin(cells, np.asarray(labels)).astype(np.uint8)
-        sel = cv2.dilate(sel, _DILATE_3x3) * np.uint8(255)
+        sel = cv2.dilate(self._select(self.labels[sy0:sy1, sx0:sx1], labels), _DILATE_3x3)
         if stride == 1:
             big = cv2.resize(sel, (sel.shape[1] * f, sel.shape[0] * f), interpolation=cv2.INTER_NEAREST)
             ox, oy = roi.x0 - sx0 * f, roi.y0 - sy0 * f
-            out = np.zeros((roi.height, roi.width), np.uint8)
             part = big[oy : oy + roi.height, ox : ox + roi.width]
+            if part.shape == (roi.height, roi.width):
+                return np.ascontiguousarray(part)
+            out = np.zeros((roi.height, roi.width), np.uint8)
             out[: part.shape[0], : part.shape[1]] = part
             return out
-        rows = np.clip(np.arange(roi.y0, roi.y1, stride) // f - sy0, 0, sel.shape[0] - 1)
-        cols = np.clip(np.arange(roi.x0, roi.x1, stride) // f - sx0, 0, sel.shape[1] - 1)
-        return sel.take(rows, axis=0).take(cols, axis=1)
+        rows = _clamp(np.arange(roi.y0, roi.y1, stride) // f - sy0, sel.shape[0] - 1)
+        cols = _clamp(np.arange(roi.x0, roi.x1, stride) // f - sx0, sel.shape[1] - 1)
+        return np.asarray(sel.take(rows, axis=0).take(cols, axis=1), np.uint8)
+
+    def _select(self, cells: npt.NDArray[np.int32], labels: Sequence[int]) -> npt.NDArray[np.uint8]:
+        """255 where ``cells`` holds one of ``labels``, else 0 (one pass, no 0/1 to 0/255 step)."""
+        if len(labels) == 1:
+            return np.multiply(cells == labels[0], 255, dtype=np.uint8)
+        lut = np.zeros(len(self.label_cells), np.uint8)
+        lut[[label for label in labels if 0 <= label < len(lut)]] = 255
+        return lut.take(cells)
 
 
 def recognise_blobs(
@@ -208,9 +215,9 @@ class Region:
         if total <= 0:
             return cls(roi, mask, stride, 0.0, _NAN2, EMPTY_BOX)
         rows = cv2.reduce(mask, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()
-        cx = float(cols @ np.arange(len(cols))) / total * stride + roi.x0
-        cy = float(rows @ np.arange(len(rows))) / total * stride + roi.y0
-        used_cols, used_rows = np.flatnonzero(cols), np.flatnonzero(rows)
+        cx = float(cols @ _ramp(len(cols))) / total * stride + roi.x0
+        cy = float(rows @ _ramp(len(rows))) / total * stride + roi.y0
+        used_cols, used_rows = cols.nonzero()[0], rows.nonzero()[0]
         box = Box(
             roi.x0 + int(used_cols[0]) * stride,
             roi.y0 + int(used_rows[0]) * stride,
@@ -226,13 +233,7 @@ class Region:
         return self.area_px <= 0
 
     def _cells(self, box: Box) -> tuple[slice, slice]:
-        s = self.stride
-        cut = box.intersection(self.roi)
-        if cut.is_empty:
-            return slice(0, 0), slice(0, 0)
-        rows = slice(-(-(cut.y0 - self.roi.y0) // s), -(-(cut.y1 - self.roi.y0) // s))
-        cols = slice(-(-(cut.x0 - self.roi.x0) // s), -(-(cut.x1 - self.roi.x0) // s))
-        return rows, cols
+        return _cells_in(self.roi, self.stride, box)
 
     def within(self, box: Box) -> Region:
         """The part of the region inside ``box``."""
@@ -245,6 +246,9 @@ class Region:
 
     def without(self, boxes: Sequence[Box]) -> Region:
         """The part of the region outside all ``boxes``."""
+        boxes = [box for box in boxes if box.overlaps(self.box)]
+        if not boxes:
+            return self
         mask = self.mask.copy()
         for box in boxes:
             rows, cols = self._cells(box)
@@ -289,13 +293,15 @@ class Region:
             (xs, ys): two (n,) arrays [px].
         """
         cells = self.area_px / (self.stride * self.stride)
-        k = max(1, int(np.sqrt(cells / max(max_points, 1))))
+        k = max(1, int(math.sqrt(cells / max(max_points, 1))))
         off = k // 2
-        ys, xs = np.nonzero(self.mask[off::k, off::k])
+        grid = np.ascontiguousarray(self.mask[off::k, off::k])
+        found = cv2.findNonZero(grid) if grid.size else None  # (x, y), in np.nonzero's order
+        xy = np.zeros((0, 2), np.int32) if found is None else found.reshape(-1, 2)
         s = k * self.stride
         o = off * self.stride
-        x = xs.astype(np.float64) * s + (self.roi.x0 + o)
-        y = ys.astype(np.float64) * s + (self.roi.y0 + o)
+        x = xy[:, 0].astype(np.float64) * s + (self.roi.x0 + o)
+        y = xy[:, 1].astype(np.float64) * s + (self.roi.y0 + o)
         return x, y
 
     def points(self, max_points: int = 1500) -> npt.NDArray[np.float64]:
@@ -334,18 +340,50 @@ def grow_region(
     if roi.is_empty or not labels:
         return Region(roi, np.zeros((0, 0), np.uint8), 1, 0.0, _NAN2, EMPTY_BOX)
     stride = max(1, -(-min(roi.width, roi.height) // max(max_side_px, 1)))
-    view = frame_bgr[roi.y0 : roi.y1, roi.x0 : roi.x1]
-    if stride > 1:  # sample every stride-th pixel; resizing is faster than a strided view
-        w, h = roi.width // stride, roi.height // stride
-        roi = Box(roi.x0, roi.y0, roi.x0 + w * stride, roi.y0 + h * stride)
-        view = np.asarray(
-            cv2.resize(view[: h * stride, : w * stride], (w, h), interpolation=cv2.INTER_NEAREST),
-            np.uint8,
+    if stride > 1:  # whole cells of stride x stride pixels
+        roi = Box(
+            roi.x0, roi.y0, roi.x0 + roi.width // stride * stride, roi.y0 + roi.height // stride * stride
         )
-    mask = skin_mask(view, config)
-    cv2.bitwise_and(mask, blob_map.seed_mask(labels, roi, stride), dst=mask)
-    region = Region.from_mask(roi, mask, stride)
-    return region.without(exclude) if exclude else region
+    mask = blob_map.seed_mask(labels, roi, stride)
+    for box in exclude:
+        rows, cols = _cells_in(roi, stride, box)
+        mask[rows, cols] = 0
+    # Only pixels under the (remaining) seed can be kept: segment just their bounding box.
+    x, y, w, h = cv2.boundingRect(mask)
+    if w > 0 and h > 0:
+        x0, y0 = roi.x0 + x * stride, roi.y0 + y * stride
+        view = frame_bgr[y0 : y0 + h * stride, x0 : x0 + w * stride]
+        if stride > 1:  # every stride-th pixel (an integer-ratio resize samples exactly those)
+            view = np.asarray(cv2.resize(view, (w, h), interpolation=cv2.INTER_NEAREST), np.uint8)
+        seed = mask[y : y + h, x : x + w]
+        cv2.bitwise_and(seed, skin_mask(view, config), dst=seed)
+    return Region.from_mask(roi, mask, stride)
+
+
+def _cells_in(roi: Box, stride: int, box: Box) -> tuple[slice, slice]:
+    """Rows and columns of a mask sampled over ``roi`` every ``stride`` px whose pixels lie in ``box``."""
+    s = stride
+    cut = box.intersection(roi)
+    if cut.is_empty:
+        return slice(0, 0), slice(0, 0)
+    rows = slice(-(-(cut.y0 - roi.y0) // s), -(-(cut.y1 - roi.y0) // s))
+    cols = slice(-(-(cut.x0 - roi.x0) // s), -(-(cut.x1 - roi.x0) // s))
+    return rows, cols
 
 
 _NAN2 = (float("nan"), float("nan"))
+
+_RAMP = np.arange(2048, dtype=np.int64)
+
+
+def _clamp(values: npt.NDArray[np.int64], high: int) -> npt.NDArray[np.int64]:
+    """``np.clip(values, 0, high)`` without ``np.clip``'s per-call overhead."""
+    return np.minimum(np.maximum(values, 0), high)
+
+
+def _ramp(n: int) -> npt.NDArray[np.int64]:
+    """``np.arange(n)`` (int64) as a view of a shared, grown-on-demand array (not to be modified)."""
+    global _RAMP
+    if n > len(_RAMP):
+        _RAMP = np.arange(max(n, 2 * len(_RAMP)), dtype=np.int64)
+    return _RAMP[:n]

@@ -30,9 +30,11 @@ class Box:
     @classmethod
     def from_center(cls, cx: float, cy: float, width: float, height: float) -> Box:
         """A box of the given size [px] centred on (cx, cy) [px], rounded to whole pixels."""
-        x0 = int(round(cx - width / 2.0))
-        y0 = int(round(cy - height / 2.0))
-        return cls(x0, y0, x0 + max(int(round(width)), 0), y0 + max(int(round(height)), 0))
+        # float() first: rounding a numpy scalar costs several times more than a Python float
+        cx, cy, width, height = float(cx), float(cy), float(width), float(height)
+        x0 = round(cx - width / 2.0)
+        y0 = round(cy - height / 2.0)
+        return cls(x0, y0, x0 + max(round(width), 0), y0 + max(round(height), 0))
 
     @property
     def width(self) -> int:
@@ -65,13 +67,9 @@ class Box:
 
     def intersection(self, other: Box) -> Box:
         """The overlap of two boxes (possibly empty)."""
-        box = Box(
-            max(self.x0, other.x0),
-            max(self.y0, other.y0),
-            min(self.x1, other.x1),
-            min(self.y1, other.y1),
-        )
-        return box if not box.is_empty else EMPTY_BOX
+        x0, y0 = max(self.x0, other.x0), max(self.y0, other.y0)
+        x1, y1 = min(self.x1, other.x1), min(self.y1, other.y1)
+        return Box(x0, y0, x1, y1) if x0 < x1 and y0 < y1 else EMPTY_BOX
 
     def union(self, other: Box) -> Box:
         """The smallest box holding both (an empty box is ignored)."""
@@ -88,17 +86,15 @@ class Box:
 
     def overlaps(self, other: Box) -> bool:
         """True when the two boxes share at least one pixel."""
-        return not self.intersection(other).is_empty
+        if max(self.x0, other.x0) >= min(self.x1, other.x1):  # as intersection(), without the Box
+            return False
+        return max(self.y0, other.y0) < min(self.y1, other.y1)
 
     def expanded(self, dx: float, dy: float | None = None) -> Box:
         """The box grown by ``dx`` [px] left and right and ``dy`` [px] up and down (default dx)."""
-        dy = dx if dy is None else dy
-        return Box(
-            int(round(self.x0 - dx)),
-            int(round(self.y0 - dy)),
-            int(round(self.x1 + dx)),
-            int(round(self.y1 + dy)),
-        )
+        dx = float(dx)  # a Python float rounds several times faster than a numpy scalar
+        dy = dx if dy is None else float(dy)
+        return Box(round(self.x0 - dx), round(self.y0 - dy), round(self.x1 + dx), round(self.y1 + dy))
 
     def scaled(self, factor: float) -> Box:
         """The box grown (factor > 1) or shrunk about its centre."""
@@ -107,12 +103,8 @@ class Box:
 
     def shifted(self, dx: float, dy: float) -> Box:
         """The box moved by (dx, dy) [px]."""
-        return Box(
-            int(round(self.x0 + dx)),
-            int(round(self.y0 + dy)),
-            int(round(self.x1 + dx)),
-            int(round(self.y1 + dy)),
-        )
+        dx, dy = float(dx), float(dy)  # a Python float rounds several times faster than a numpy scalar
+        return Box(round(self.x0 + dx), round(self.y0 + dy), round(self.x1 + dx), round(self.y1 + dy))
 
     def clipped(self, width: int, height: int) -> Box:
         """The part of the box inside an image of the given size [px] (possibly empty)."""

@@ -245,7 +245,8 @@ class FaceFeatureTracker:
         back, st2, _ = cv2.calcOpticalFlowPyrLK(
             grey, self._crop, p1, None, winSize=win, maxLevel=c.lk_levels, criteria=_LK_CRITERIA
         )
-        fb = np.linalg.norm((back - p0).reshape(-1, 2), axis=1)
+        d = (back - p0).reshape(-1, 2)
+        fb = np.sqrt((d * d).sum(axis=1))  # np.linalg.norm(d, axis=1), without its overhead
         h, w = grey.shape
         q = p1.reshape(-1, 2)
         good = (
@@ -253,10 +254,7 @@ class FaceFeatureTracker:
             & (st2.ravel() == 1)
             & (fb <= self.config.max_fb_error_px)
             & (err.ravel() <= self.config.max_patch_error)
-            & (q[:, 0] >= 0)
-            & (q[:, 1] >= 0)
-            & (q[:, 0] <= w - 1)
-            & (q[:, 1] <= h - 1)
+            & ((q >= 0) & (q <= (w - 1, h - 1))).all(axis=1)
         )
         return self._points[good], self._to_full(p1[good])
 

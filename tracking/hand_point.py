@@ -99,7 +99,7 @@ def _farthest(
 ) -> tuple[int, npt.NDArray[np.float64]]:
     """Index of the point farthest from (x, y) and all squared distances [px^2]."""
     d = (xs - x) ** 2 + (ys - y) ** 2
-    return int(np.argmax(d)), d
+    return int(d.argmax()), d
 
 
 def _ends(
@@ -161,7 +161,8 @@ def hand_end(
 
 def _principal_axis(xs: npt.NDArray[np.float64], ys: npt.NDArray[np.float64]) -> tuple[float, float]:
     """Unit vector along the larger principal axis of a point set (closed form for 2 x 2)."""
-    dx, dy = xs - xs.mean(), ys - ys.mean()
+    n = len(xs)
+    dx, dy = xs - np.add.reduce(xs) / n, ys - np.add.reduce(ys) / n  # np.mean, without its overhead
     sxx, syy, sxy = float(dx @ dx), float(dy @ dy), float(dx @ dy)
     angle = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
     return (math.cos(angle), math.sin(angle))
@@ -188,17 +189,24 @@ def _wrist(along: npt.NDArray[np.float64], arm_end: float, hand_length_px: float
     half = max(2, int(round(WRIST_WINDOW * hand_length_px)))
     lo = int(WRIST_SEARCH[0] * hand_length_px)
     hi = int(min(WRIST_SEARCH[1] * hand_length_px, arm_end - WRIST_END_MARGIN * hand_length_px))
-    hi = min(hi, int(np.max(along)) - half)
+    hi = min(hi, int(along.max()) - half)
     if hi <= lo:
         return hand_length_px
     counts = np.bincount(along.astype(np.int64), minlength=hi + half + 1)
-    cumulative = np.concatenate(([0], np.cumsum(counts)))
-    cuts = np.arange(lo, hi)
-    before = cumulative[cuts] - cumulative[np.maximum(cuts - half, 0)]
-    after = cumulative[cuts + half] - cumulative[cuts]
+    cumulative = np.empty(len(counts) + 1, np.int64)
+    cumulative[0] = 0
+    np.cumsum(counts, out=cumulative[1:])
+    # cumulative[c] for the cuts c = lo .. hi - 1, and at c - half (clamped at 0) and c + half
+    here = cumulative[lo:hi]
+    if lo >= half:
+        behind = cumulative[lo - half : hi - half]
+    else:
+        behind = cumulative[np.maximum(np.arange(lo, hi) - half, 0)]
+    before = here - behind
+    after = cumulative[lo + half : hi + half] - here
     drop = (before - after) / np.maximum(before, 1)
-    best = int(np.argmax(drop))
-    return float(cuts[best]) if drop[best] >= WRIST_DROP else hand_length_px
+    best = int(drop.argmax())
+    return float(lo + best) if drop[best] >= WRIST_DROP else hand_length_px
 
 
 def hand_point(
@@ -253,7 +261,8 @@ def hand_point(
         arm_end = (body[0] - tx) * ax + (body[1] - ty) * ay - start
         length = _wrist(along, arm_end, hand_length_px)
     ramp = SOFT_EDGE * length
-    weight = np.clip((length + ramp / 2.0 - along) * (1.0 / ramp), 0.0, 1.0)
+    weight = (length + ramp / 2.0 - along) * (1.0 / ramp)
+    np.minimum(np.maximum(weight, 0.0, out=weight), 1.0, out=weight)  # np.clip, without its overhead
     inside = weight > 0
     count = int(np.count_nonzero(inside))
     if count == n:
@@ -261,7 +270,6 @@ def hand_point(
     px, py, weight = nx[inside], ny[inside], weight[inside]
     total = float(weight.sum())
     x, y = float(weight @ px) / total, float(weight @ py) / total
-    hand_box = Box(
-        math.floor(px.min()), math.floor(py.min()), math.ceil(px.max() + step), math.ceil(py.max() + step)
-    )
+    lo, hi = np.minimum.reduce, np.maximum.reduce  # px.min() etc., without the method overhead
+    hand_box = Box(math.floor(lo(px)), math.floor(lo(py)), math.ceil(hi(px) + step), math.ceil(hi(py) + step))
     return HandPart((x, y), hand_box, region.area_px * total / n, body)

@@ -67,7 +67,8 @@ _NAN2 = (math.nan, math.nan)
 
 
 def _xy(track: Track) -> tuple[float, float]:
-    return (float(track.point[0]), float(track.point[1]))
+    x, y = track.point.tolist()
+    return (x, y)
 
 
 def face_zone(head_box: Box) -> list[Box]:
@@ -330,7 +331,7 @@ class HandTracks:
             alpha=cfg.velocity_smoothing,
         )
         self.reported[side] = part.point
-        if np.all(np.isfinite(part.root)):  # a compact (foreshortened) blob keeps the last body end
+        if all(map(math.isfinite, part.root)):  # a compact (foreshortened) blob keeps the last body end
             self.roots[side] = part.root
         if state is TargetState.TRACKED:
             track.missed = 0

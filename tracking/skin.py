@@ -19,6 +19,7 @@ a colour-graded close-up, a signer on grey); see :class:`SkinConfig`. An optiona
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -28,6 +29,8 @@ import numpy.typing as npt
 from tracking.exceptions import ConfigError
 
 __all__ = ["SkinConfig", "adapt_to_samples", "clean_mask", "skin_mask"]
+
+_Bounds = tuple[tuple[int, int, int], tuple[int, int, int]]
 
 
 @dataclass(frozen=True)
@@ -92,6 +95,21 @@ class SkinConfig:
                 "the cloud narrows towards black, it never widens"
             )
 
+    @functools.cached_property
+    def _inrange_boxes(self) -> tuple[_Bounds, _Bounds | None]:
+        """The cloud as ``cv2.inRange`` boxes: the bright part, and the dark part (None if absent).
+
+        Computed once per config (``cached_property`` stores it beside the frozen fields), not for
+        every mask of every frame.
+        """
+        dark = None
+        if self.y_min < self.dark_y:
+            dark = (
+                (self.y_min, self.dark_cr_min, self.cb_min),
+                (min(self.dark_y - 1, self.y_max), self.cr_max, self.cb_max),
+            )
+        return self.lower_upper(), dark
+
     def lower_upper(self) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
         """The (Y, Cr, Cb) bounds of the bright part of the cloud, for ``cv2.inRange``."""
         return (
@@ -111,15 +129,10 @@ def skin_mask(image_bgr: npt.NDArray[np.uint8], config: SkinConfig) -> npt.NDArr
         (h, w) uint8 mask, 255 = skin, 0 = not skin.
     """
     ycrcb = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2YCrCb)
-    lower, upper = config.lower_upper()
-    mask = cv2.inRange(ycrcb, lower, upper)
-    if config.y_min < config.dark_y:
-        dark = cv2.inRange(
-            ycrcb,
-            (config.y_min, config.dark_cr_min, config.cb_min),
-            (min(config.dark_y - 1, config.y_max), config.cr_max, config.cb_max),
-        )
-        cv2.bitwise_or(mask, dark, dst=mask)
+    bright, dark = config._inrange_boxes
+    mask = cv2.inRange(ycrcb, *bright)
+    if dark is not None:
+        cv2.bitwise_or(mask, cv2.inRange(ycrcb, *dark), dst=mask)
     return np.asarray(mask, np.uint8)
 
 
@@ -143,11 +156,17 @@ def clean_mask(mask: npt.NDArray[np.uint8], config: SkinConfig) -> npt.NDArray[n
 
 def _morph(mask: npt.NDArray[np.uint8], size: int, *, opening: bool) -> npt.NDArray[np.uint8]:
     """Opening or closing whose two steps use mirrored anchors, so even kernels do not shift."""
-    kernel = np.ones((size, size), np.uint8)
+    kernel = _square(size)
     a = size // 2
     first, second = (cv2.erode, cv2.dilate) if opening else (cv2.dilate, cv2.erode)
     out = first(mask, kernel, anchor=(a, a))
     return np.asarray(second(out, kernel, anchor=(size - 1 - a, size - 1 - a)), np.uint8)
+
+
+@functools.lru_cache(maxsize=8)
+def _square(size: int) -> npt.NDArray[np.uint8]:
+    """A square structuring element of side ``size`` (cached; not to be modified)."""
+    return np.ones((size, size), np.uint8)
 
 
 def adapt_to_samples(

@@ -12,6 +12,7 @@ its hand length and shoulder estimate are set here, in head widths.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -128,12 +129,12 @@ class Track:
 
     def predicted_point(self) -> tuple[float, float]:
         """Where the target is expected in the next frame [px]."""
-        p = self.point + self.velocity
-        return (float(p[0]), float(p[1]))
+        (px, py), (vx, vy) = self.point.tolist(), self.velocity.tolist()
+        return (px + vx, py + vy)
 
     def search_box(self, margin: float, min_margin_px: float) -> Box:
         """The region box moved by the velocity and grown by ``margin`` of its size [px]."""
-        vx, vy = self.velocity
+        vx, vy = self.velocity.tolist()
         moved = self.region_box.shifted(vx, vy)
         dx = max(margin * moved.width, min_margin_px) + abs(vx)
         dy = max(margin * moved.height, min_margin_px) + abs(vy)
@@ -151,7 +152,7 @@ class Track:
     ) -> None:
         """Take a measured position; ``alpha=None`` keeps the velocity unchanged."""
         new = np.array(point, np.float64)
-        if alpha is not None and np.all(np.isfinite(self.point)):
+        if alpha is not None and all(map(math.isfinite, self.point.tolist())):
             self.velocity = alpha * (new - self.point) + (1.0 - alpha) * self.velocity
         self.point = new
         self.box, self.region_box = box, region_box
@@ -160,7 +161,7 @@ class Track:
     def coast(self, decay: float, *, state: TargetState, confidence: float) -> None:
         """Advance one unseen frame by the (decaying) velocity."""
         self.velocity = self.velocity * decay
-        vx, vy = self.velocity
+        vx, vy = self.velocity.tolist()
         self.point = self.point + self.velocity
         self.box = self.box.shifted(vx, vy)
         self.region_box = self.region_box.shifted(vx, vy)
