@@ -103,7 +103,11 @@ def test_websocket_stream_reaches_a_client_joining_before_the_first_frame(tmp_pa
 
     def listen() -> None:
         outcome["result"] = receive(
-            streamer.websocket.url, tmp_path / "received", idle_timeout_s=3.0, render=False
+            streamer.websocket.url,
+            tmp_path / "received",
+            idle_timeout_s=3.0,
+            render=False,
+            png_dir=tmp_path / "png",
         )
 
     thread = threading.Thread(target=listen, daemon=True)
@@ -125,6 +129,7 @@ def test_websocket_stream_reaches_a_client_joining_before_the_first_frame(tmp_pa
     thread.join(30)
     result = outcome["result"]
     assert result.frames == sent.frames == 60 and result.stats.dropped_total == 0
+    assert len(list((tmp_path / "png").glob("frame_*.png"))) == 60
     ours = read_bap(tmp_path / "sent" / "animation.bap")
     theirs = read_bap(tmp_path / "received" / "animation.bap")
     half_step = np.array([b.quant_step for b in BAPS], dtype=float) * streamer._ws_encoder.quant_scale / 2

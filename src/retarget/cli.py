@@ -205,6 +205,7 @@ def _cmd_receive(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         idle_timeout_s=args.idle_timeout,
         render=not args.no_render,
+        png_dir=args.png_dir,
     )
     s = result.stats
     print(
@@ -386,6 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--idle-timeout", type=float, default=3.0, help="stop S seconds after the last packet"
     )
     receive.add_argument("--no-render", action="store_true", help="write no avatar.mp4")
+    receive.add_argument("--png-dir", metavar="DIR", help="also write the frames as PNG files into DIR")
     receive.set_defaults(func=_cmd_receive)
 
     gestures = sub.add_parser("gestures", help="list the shipped gestures")

@@ -143,6 +143,7 @@ def receive(
     duration_s: float | None = None,
     idle_timeout_s: float = 3.0,
     render: bool = True,
+    png_dir: str | Path | None = None,
     avatar: Avatar | None = None,
     on_ready: Callable[[int], None] | None = None,
 ) -> ReceiveResult:
@@ -157,6 +158,7 @@ def receive(
         duration_s: stop after this long (``None``: only the idle timeout stops it).
         idle_timeout_s: stop when nothing arrived for this long after the first packet [s].
         render: write ``avatar.mp4``.
+        png_dir: also write the rendered frames as ``frame_00000.png`` ... into this folder.
         avatar: the avatar.
         on_ready: called with the bound port once listening.
     """
@@ -179,10 +181,11 @@ def receive(
         files.append(write_bap(bap, out / "animation.bap", version="3.2"))
     if fap is not None:
         files.append(write_fap(fap, out / "animation.fap"))
-    if render:
+    if render or png_dir is not None:
         animation_to_poses(avatar, bap=bap, fap=fap)  # validates before rendering
-        result = play(files, out=out / "avatar.mp4", avatar=avatar)
-        files.append(result.video)  # type: ignore[arg-type]
+        result = play(files, out=out / "avatar.mp4" if render else None, png_dir=png_dir, avatar=avatar)
+        if result.video is not None:
+            files.append(result.video)
     return ReceiveResult(frames=len(frames), stats=stats, files=tuple(files))
 
 
