@@ -160,9 +160,10 @@ def test_real_clip_elbows_and_left_shoulder_follow_the_recorded_baps(comprendpas
 
 @pytest.mark.xfail(
     strict=True,
-    reason="the recorded right arm carries ~30 deg of forward flexion with "
-    "a -178 deg twist that a frontal 2D view cannot show (its hand sits behind the body "
-    "on our avatar); measured 0.56-0.66",
+    reason="the recorded right arm lifts forward (depth) while the camera sees it from the front: "
+    "on the fixed-depth hand plane of the paper the lift is lost (measured 0.56-0.66; plane depths "
+    "2.6-2.9 m gave 0.23-0.62, an IK free along the viewing ray 0.55-0.61), while our IK on the "
+    "recording's own 3D hand positions gives 0.97: the depth is missing, not the IK or BAP chart",
 )
 def test_real_clip_right_shoulder_flexion_follows_the_recorded_baps(comprendpas_run):
     result, reference = comprendpas_run
