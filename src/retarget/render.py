@@ -201,7 +201,7 @@ class Mp4Writer:
             )
         try:
             assert self._proc.stdin is not None
-            self._proc.stdin.write(np.ascontiguousarray(frame_rgb).tobytes())
+            self._proc.stdin.write(np.ascontiguousarray(frame_rgb).data)  # no copy to bytes
         except BrokenPipeError as err:
             raise RenderError(f"ffmpeg stopped while writing {self.path}: {self._stderr()}") from err
         self.frames += 1

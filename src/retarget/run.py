@@ -165,6 +165,7 @@ def run(
     tracker = Tracker()
     pipeline: Pipeline | None = None
     renderer = avatar_writer = side_writer = None
+    side_frame: npt.NDArray[np.uint8] | None = None
     last_report = time.perf_counter()
     fps = 25.0
     try:
@@ -215,7 +216,8 @@ def run(
                     panel = renderer.render(data, avatar_camera)
                     avatar_writer.write(panel)  # type: ignore[union-attr]
                     overlay = draw_overlay(image, obs, tracker.debug)
-                    side_writer.write(_side_by_side(overlay, panel))  # type: ignore[union-attr]
+                    side_frame = _side_by_side(overlay, panel, side_frame)
+                    side_writer.write(side_frame)  # type: ignore[union-attr]
                 t4 = time.perf_counter()
                 stage_ms["decode"].append((t1 - t0) * 1e3)
                 stage_ms["track"].append((t2 - t1) * 1e3)
@@ -371,14 +373,23 @@ def _calibrate(source: str | Path, config: RunConfig, avatar: Avatar, max_frames
 
 
 def _side_by_side(
-    overlay_bgr: npt.NDArray[np.uint8], panel_rgb: npt.NDArray[np.uint8]
+    overlay_bgr: npt.NDArray[np.uint8],
+    panel_rgb: npt.NDArray[np.uint8],
+    out: npt.NDArray[np.uint8] | None = None,
 ) -> npt.NDArray[np.uint8]:
-    """The input with overlays (resized to the avatar panel's height) left, the avatar right [RGB]."""
+    """The input with overlays (resized to the avatar panel's height) left, the avatar right [RGB].
+
+    ``out``: a frame of the right size to fill (reused from frame to frame), else a new one.
+    """
     h = panel_rgb.shape[0]
     scale = h / overlay_bgr.shape[0]
     w = (int(round(overlay_bgr.shape[1] * scale))) // 2 * 2
-    left = cv2.resize(overlay_bgr, (w, h), interpolation=cv2.INTER_LINEAR)[..., ::-1]
-    return np.ascontiguousarray(np.hstack([left, panel_rgb]))
+    if out is None or out.shape != (h, w + panel_rgb.shape[1], 3):
+        out = np.empty((h, w + panel_rgb.shape[1], 3), np.uint8)
+    left = cv2.resize(overlay_bgr, (w, h), interpolation=cv2.INTER_LINEAR)
+    out[:, :w] = cv2.cvtColor(left, cv2.COLOR_BGR2RGB)
+    out[:, w:] = panel_rgb
+    return out
 
 
 def plot_angles(
