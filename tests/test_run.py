@@ -256,3 +256,19 @@ def test_behaviour_layers_show_in_the_written_animation(tmp_path, shared_data, a
     assert flexion[(t > 2.4) & (t < 3.6)].max() > np.radians(25)  # the greeting's raised arm
     assert np.abs(flexion[t < 1.9] - flexion[0]).max() < np.radians(2)  # not before it starts
     assert np.abs(np.diff(result.poses, axis=0)).max() < 0.3  # no jumps
+
+
+def test_side_by_side_frame_is_the_resized_input_beside_the_panel_and_reuses_its_buffer():
+    import cv2
+
+    from retarget.run import _side_by_side
+
+    rng = np.random.default_rng(0)
+    overlay = rng.integers(0, 256, (360, 640, 3), dtype=np.uint8)  # BGR, 16:9
+    panel = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)  # RGB
+    out = _side_by_side(overlay, panel)
+    left = cv2.resize(overlay, (854, 480), interpolation=cv2.INTER_LINEAR)[..., ::-1]  # 853.3 -> even
+    np.testing.assert_array_equal(out, np.hstack([left, panel]))
+    again = _side_by_side(overlay[::-1].copy(), panel, out)
+    assert again is out
+    np.testing.assert_array_equal(out[:, 854:], panel)
