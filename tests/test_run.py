@@ -267,8 +267,8 @@ def test_side_by_side_frame_is_the_resized_input_beside_the_panel_and_reuses_its
     overlay = rng.integers(0, 256, (360, 640, 3), dtype=np.uint8)  # BGR, 16:9
     panel = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)  # RGB
     out = _side_by_side(overlay, panel)
-    left = cv2.resize(overlay, (854, 480), interpolation=cv2.INTER_LINEAR)[..., ::-1]  # 853.3 -> even
+    left = cv2.resize(overlay, (852, 480), interpolation=cv2.INTER_LINEAR)[..., ::-1]  # 853.3 -> 852, even
     np.testing.assert_array_equal(out, np.hstack([left, panel]))
     again = _side_by_side(overlay[::-1].copy(), panel, out)
     assert again is out
-    np.testing.assert_array_equal(out[:, 854:], panel)
+    np.testing.assert_array_equal(out[:, 852:], panel)
