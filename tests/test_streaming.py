@@ -135,3 +135,40 @@ def test_websocket_stream_reaches_a_client_joining_before_the_first_frame(tmp_pa
     half_step = np.array([b.quant_step for b in BAPS], dtype=float) * streamer._ws_encoder.quant_scale / 2
     animated = ours.mask[0]
     assert np.all(np.abs(ours.values - theirs.values)[:, animated] <= half_step[animated])
+
+
+def test_send_cli_with_a_file_waits_for_its_websocket_client(tmp_path, shared_data):
+    import socket
+    import time
+
+    from retarget.net import StreamError
+
+    with socket.socket() as probe:  # a free port
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    video = str(shared_data / "video/head_nodding.mp4")
+    args = ["send", video, "--ws", f"127.0.0.1:{port}", "--no-render", "--max-frames", "40"]
+    sender = subprocess.Popen(
+        [sys.executable, "-m", "retarget", *args, "--out", str(tmp_path / "sent")],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                result = receive(f"ws://127.0.0.1:{port}/fba", tmp_path / "received", render=False)
+                break
+            except StreamError:
+                if time.monotonic() > deadline or sender.poll() is not None:
+                    raise
+                time.sleep(0.2)
+        out, err = sender.communicate(timeout=60)
+    finally:
+        sender.kill()
+    assert sender.returncode == 0, err
+    assert result.frames == 40 and result.stats.dropped_total == 0
+    assert "waiting up to" in err and "sent 40 frames" in out
