@@ -20,6 +20,15 @@ from retarget.streaming import FrameStreamer, parse_address, receive
 TARGET_BITS_PER_S = 2000
 
 
+def _assert_within_half_step(folder, quant_scale: int) -> None:
+    """The received BAPs equal the sent file's within half a quantiser step, where animated."""
+    ours = read_bap(folder / "sent" / "animation.bap")
+    theirs = read_bap(folder / "received" / "animation.bap")
+    half_step = np.array([b.quant_step for b in BAPS], dtype=float) * quant_scale / 2
+    animated = ours.mask[0]
+    assert np.all(np.abs(ours.values - theirs.values)[:, animated] <= half_step[animated])
+
+
 def test_sent_and_received_animation_agree_within_the_quantisation_step(tmp_path, shared_data):
     avatar = load_avatar()
     ready = threading.Event()
@@ -52,12 +61,8 @@ def test_sent_and_received_animation_agree_within_the_quantisation_step(tmp_path
     thread.join(30)
     result = outcome["result"]
     assert result.frames == sent.frames == 120 and result.stats.lost == 0
-    ours = read_bap(tmp_path / "sent" / "animation.bap")
-    theirs = read_bap(tmp_path / "received" / "animation.bap")
     assert streamer.sender is not None
-    half_step = np.array([b.quant_step for b in BAPS], dtype=float) * streamer.sender.encoder.quant_scale / 2
-    animated = ours.mask[0]
-    assert np.all(np.abs(ours.values - theirs.values)[:, animated] <= half_step[animated])
+    _assert_within_half_step(tmp_path, streamer.sender.encoder.quant_scale)
     bits_per_s = streamer.bytes * 8 / (sent.frames / sent.fps)
     assert bits_per_s < TARGET_BITS_PER_S
 
@@ -94,8 +99,6 @@ def test_receive_refuses_a_remote_bind_without_the_flag(tmp_path):
 
 
 def test_websocket_stream_reaches_a_client_joining_before_the_first_frame(tmp_path, shared_data):
-    import time
-
     avatar = load_avatar()
     streamer = FrameStreamer(avatar, None, None, ws_listen=("127.0.0.1", 0))
     assert streamer.websocket is not None
@@ -112,9 +115,7 @@ def test_websocket_stream_reaches_a_client_joining_before_the_first_frame(tmp_pa
 
     thread = threading.Thread(target=listen, daemon=True)
     thread.start()
-    deadline = time.monotonic() + 10
-    while streamer.websocket.clients < 1 and time.monotonic() < deadline:
-        streamer.websocket.pump(0.05)
+    assert streamer.websocket.wait_for_client(10)
     assert streamer.websocket.clients == 1
     try:
         sent = run(
@@ -130,11 +131,7 @@ def test_websocket_stream_reaches_a_client_joining_before_the_first_frame(tmp_pa
     result = outcome["result"]
     assert result.frames == sent.frames == 60 and result.stats.dropped_total == 0
     assert len(list((tmp_path / "png").glob("frame_*.png"))) == 60
-    ours = read_bap(tmp_path / "sent" / "animation.bap")
-    theirs = read_bap(tmp_path / "received" / "animation.bap")
-    half_step = np.array([b.quant_step for b in BAPS], dtype=float) * streamer._ws_encoder.quant_scale / 2
-    animated = ours.mask[0]
-    assert np.all(np.abs(ours.values - theirs.values)[:, animated] <= half_step[animated])
+    _assert_within_half_step(tmp_path, streamer.ws_encoder.quant_scale)
 
 
 def test_send_cli_with_a_file_waits_for_its_websocket_client(tmp_path, shared_data):

@@ -559,3 +559,23 @@ def test_closed_broadcaster_and_oversized_packet_raise(bc: WebSocketBroadcaster)
     bc.close()
     with pytest.raises(StreamError, match="is closed"):
         bc.send(b"late")
+
+
+def test_wait_for_client_returns_when_one_connects_and_times_out_without():
+    import threading
+
+    with WebSocketBroadcaster() as server:
+        assert server.wait_for_client(0.2) is False
+        joined = threading.Event()
+
+        def join() -> None:
+            with connect(server.url, open_timeout=WAIT_S):
+                joined.set()
+                time.sleep(0.5)
+
+        thread = threading.Thread(target=join, daemon=True)
+        thread.start()
+        assert server.wait_for_client(WAIT_S) is True
+        assert server.clients == 1
+        thread.join(WAIT_S)
+        assert joined.is_set()

@@ -133,20 +133,6 @@ def _behaviour_layers(args: argparse.Namespace):  # noqa: ANN202
 WS_WAIT_S = 60.0
 
 
-def _wait_for_websocket_client(streamer, timeout_s: float) -> None:  # noqa: ANN001 - a FrameStreamer
-    import time
-
-    print(f"waiting up to {timeout_s:g} s for a client before sending the file", file=sys.stderr)
-    deadline = time.monotonic() + timeout_s
-    while streamer.websocket.clients < 1:
-        if time.monotonic() > deadline:
-            streamer.close()
-            raise RetargetError(
-                f"no WebSocket client connected to {streamer.websocket.url} within {timeout_s:g} s"
-            )
-        streamer.websocket.pump(0.1)
-
-
 def _cmd_run(args: argparse.Namespace) -> int:
     from retarget.config import RunConfig
     from retarget.run import run, stderr_progress
@@ -179,7 +165,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if streamer.websocket is not None:
             print(f"serving the FBA stream to WebSocket clients at {streamer.websocket.url}", file=sys.stderr)
             if not live:  # a file would be over before anyone joined: wait for the first client
-                _wait_for_websocket_client(streamer, WS_WAIT_S)
+                print(f"waiting up to {WS_WAIT_S:g} s for a client before sending the file", file=sys.stderr)
+                if not streamer.websocket.wait_for_client(WS_WAIT_S):
+                    streamer.close()
+                    raise RetargetError(
+                        f"no WebSocket client connected to {streamer.websocket.url} within {WS_WAIT_S:g} s"
+                    )
     try:
         result = run(
             source,

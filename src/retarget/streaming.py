@@ -83,7 +83,7 @@ class FrameStreamer:
         if ws_listen is not None:
             self.websocket = WebSocketBroadcaster(ws_listen[0], ws_listen[1], allow_remote=allow_remote)
             # its own encoder: a client joining gets an intra frame at once
-            self._ws_encoder = FbaEncoder(quant_scale=quant_scale, intra_interval=intra_interval)
+            self.ws_encoder: FbaEncoder = FbaEncoder(quant_scale=quant_scale, intra_interval=intra_interval)
             self._ws_opened = 0
         self.frames = 0
         self.bytes = 0
@@ -103,8 +103,8 @@ class FrameStreamer:
             self.websocket.pump()
             if self.websocket.stats.opened > self._ws_opened:
                 self._ws_opened = self.websocket.stats.opened
-                self._ws_encoder.force_intra()
-            packet = self._ws_encoder.encode(frame)
+                self.ws_encoder.force_intra()
+            packet = self.ws_encoder.encode(frame)
             self.websocket.send(packet)
             if self.sender is None:
                 self.bytes += len(packet)

@@ -47,7 +47,20 @@ _RECV_BUFFER_BYTES = 65536
 
 
 class StreamError(RetargetError):
-    """A UDP FBA stream could not be opened (bad address, port in use, remote bind not allowed)."""
+    """An FBA stream could not be opened (bad address, port in use, remote bind not allowed)."""
+
+
+def check_listen_host(host: str, *, allow_remote: bool) -> None:
+    """Refuse to listen on a non-loopback ``host`` unless ``allow_remote`` (both transports).
+
+    Raises:
+        StreamError: ``host`` is not loopback and ``allow_remote`` is False.
+    """
+    if host not in _LOOPBACK and not allow_remote:
+        raise StreamError(
+            f"refusing to listen on {host!r}: only loopback ({', '.join(_LOOPBACK)}) unless "
+            "allow_remote=True (CLI: an explicit flag)"
+        )
 
 
 @dataclass
@@ -160,11 +173,7 @@ class FbaReceiver:
         max_packet_bytes: int = DEFAULT_MAX_PACKET_BYTES,
         max_packets_per_poll: int = 256,
     ) -> None:
-        if host not in _LOOPBACK and not allow_remote:
-            raise StreamError(
-                f"refusing to listen on {host!r}: only loopback ({', '.join(_LOOPBACK)}) unless "
-                "allow_remote=True (CLI: an explicit flag)"
-            )
+        check_listen_host(host, allow_remote=allow_remote)
         if buffer_frames < 1 or max_packets_per_poll < 1 or max_delay_s < 0:
             raise StreamError("buffer_frames and max_packets_per_poll must be >= 1, max_delay_s >= 0")
         family = socket.AF_INET6 if ":" in host else socket.AF_INET

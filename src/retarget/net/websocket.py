@@ -51,7 +51,7 @@ from collections.abc import Collection
 from dataclasses import dataclass, field
 
 from retarget.net.codec import DEFAULT_MAX_PACKET_BYTES
-from retarget.net.udp import StreamError
+from retarget.net.udp import StreamError, check_listen_host
 from retarget.net.ws_frames import (
     CLOSE_GOING_AWAY,
     CLOSE_NAMES,
@@ -76,7 +76,6 @@ from retarget.net.ws_frames import (
 
 logger = logging.getLogger(__name__)
 
-_LOOPBACK = ("127.0.0.1", "localhost", "::1")
 #: Largest handshake request (server) or response (client) [bytes].
 MAX_HANDSHAKE_BYTES = 8192
 #: Largest message a client may send to the broadcaster (it is discarded) [bytes].
@@ -232,11 +231,7 @@ class WebSocketBroadcaster:
         allowed_origins: Collection[str] | None = None,
         handshake_timeout_s: float = 5.0,
     ) -> None:
-        if host not in _LOOPBACK and not allow_remote:
-            raise StreamError(
-                f"refusing to listen on {host!r}: only loopback ({', '.join(_LOOPBACK)}) unless "
-                "allow_remote=True (CLI: an explicit flag)"
-            )
+        check_listen_host(host, allow_remote=allow_remote)
         if max_clients < 1 or max_queue < 1 or max_message_bytes < 1 or handshake_timeout_s <= 0:
             raise StreamError(
                 "max_clients, max_queue and max_message_bytes must be >= 1 and handshake_timeout_s > 0; "
@@ -315,6 +310,16 @@ class WebSocketBroadcaster:
         if self._closed:
             raise StreamError(f"the WebSocket broadcaster on {self.url} is closed")
         self._service(timeout_s)
+
+    def wait_for_client(self, timeout_s: float) -> bool:
+        """Serve connections until a client is open or ``timeout_s`` [s] passed; True if one is."""
+        deadline = time.monotonic() + timeout_s
+        while self.clients < 1:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            self.pump(min(0.1, remaining))
+        return True
 
     def close(self, timeout_s: float = 0.5) -> None:
         """Stop listening, send close frames (1001 going away) and close every connection.
