@@ -270,6 +270,7 @@ def hand_point(
     px, py, weight = nx[inside], ny[inside], weight[inside]
     total = float(weight.sum())
     x, y = float(weight @ px) / total, float(weight @ py) / total
-    lo, hi = np.minimum.reduce, np.maximum.reduce  # px.min() etc., without the method overhead
-    hand_box = Box(math.floor(lo(px)), math.floor(lo(py)), math.ceil(hi(px) + step), math.ceil(hi(py) + step))
+    hand_box = Box(
+        math.floor(px.min()), math.floor(py.min()), math.ceil(px.max() + step), math.ceil(py.max() + step)
+    )
     return HandPart((x, y), hand_box, region.area_px * total / n, body)

@@ -418,28 +418,15 @@ def plot_angles(
         cv2.putText(
             img, f"{seconds}s", (x - 8, height - bottom + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, black, 1
         )
-    for values, colour in ((pitch, (200, 30, 30)), (yaw, (30, 30, 200))):
+    curves = (
+        (pitch, (200, 30, 30), "nick: FAP 48 head_pitch [1e-5 rad]", left + 5),
+        (yaw, (30, 30, 200), "turn: FAP 49 head_yaw [1e-5 rad]", left + 330),
+    )
+    for values, colour, label, label_x in curves:
         if n > 1:
             pts = np.array([xy(k, v) for k, v in enumerate(values)], np.int32)
             cv2.polylines(img, [pts], False, colour, 2, lineType=cv2.LINE_AA)
-    cv2.putText(
-        img,
-        "nick: FAP 48 head_pitch [1e-5 rad]",
-        (left + 5, 20),
-        cv2.FONT_HERSHEY_SIMPLEX,
-        0.5,
-        (200, 30, 30),
-        1,
-    )
-    cv2.putText(
-        img,
-        "turn: FAP 49 head_yaw [1e-5 rad]",
-        (left + 330, 20),
-        cv2.FONT_HERSHEY_SIMPLEX,
-        0.5,
-        (30, 30, 200),
-        1,
-    )
+        cv2.putText(img, label, (label_x, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1)
     return img
 
 

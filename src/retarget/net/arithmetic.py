@@ -91,18 +91,10 @@ class BinaryEncoder:
     def bit(self, bit: int, context: int | None = None) -> None:
         """Code one bit with an adaptive context (``None``: p = 1/2, no adaptation)."""
         width = self._width
-        if context is None:
-            split = width >> 1
-        else:  # _adapt, inlined: this is the codec's innermost loop
-            probs = self.probs
-            p0 = probs[context]
-            split = (width * p0) >> PROB_BITS
-            if bit:
-                p0 -= p0 >> _ADAPT_SHIFT
-                probs[context] = p0 if p0 > _PROB_MIN else _PROB_MIN
-            else:
-                p0 += (PROB_ONE - p0) >> _ADAPT_SHIFT
-                probs[context] = p0 if p0 < _PROB_MAX else _PROB_MAX
+        p0 = HALF if context is None else self.probs[context]
+        split = (width * p0) >> PROB_BITS
+        if context is not None:
+            self.probs[context] = _adapt(p0, bit)
         if bit:
             self._low += split
             width -= split

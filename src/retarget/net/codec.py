@@ -261,8 +261,7 @@ class FbaEncoder:
             self._force_intra
             or self._since_intra >= self.intra_interval
             or state is None
-            or any(k[0] not in state.sections for k in kinds)
-            or set(state.sections) != {k[0] for k in kinds}
+            or set(state.sections) != {k[0] for k in kinds}  # a P frame keeps its reference's sections
         )
         timestamp = int(frame.timestamp_ms) % SEQ_MODULO
         interval = 0 if self._last_timestamp_ms is None else seq_delta(timestamp, self._last_timestamp_ms)
@@ -394,7 +393,7 @@ def _encode_fap12(
             coder.bit(int(not same), _MODELS.fap12_same)
         if not same:
             coder.bits((s1 << 12) | (s2 << 8) | (blend << 1) | vdef, 16)
-        state.viseme = viseme.astype(np.int64).copy()
+        state.viseme = viseme.astype(np.int64)  # a copy
     if mask[1]:
         e1, i1, e2, i2, init, edef = (int(x) for x in expression)
         if not (0 <= e1 <= 7 and 0 <= e2 <= 7 and 0 <= i1 <= 255 and 0 <= i2 <= 255 and init in (0, 1)):
@@ -406,7 +405,7 @@ def _encode_fap12(
             coder.bit(int(not same), _MODELS.fap12_same)
         if not same:
             coder.bits((e1 << 21) | (e2 << 18) | (i1 << 10) | (i2 << 2) | (init << 1) | edef, 24)
-        state.expression = expression.astype(np.int64).copy()
+        state.expression = expression.astype(np.int64)  # a copy
 
 
 # ---------------------------------------------------------------- decoder
