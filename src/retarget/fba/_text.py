@@ -130,6 +130,50 @@ def _parse_header(path: Path, line: TextLine) -> Header:
     return Header(tokens[0], name, fps, int(count_token), line.number)
 
 
+_MAJOR = {"BAP": "3", "FAP": "2"}
+
+
+def check_kind(raw: RawFile, kind: str) -> None:
+    """Refuse a file whose header version is not of ``kind`` ("BAP": 3.x, "FAP": 2.x).
+
+    Raises:
+        FbaFormatError: naming the header line and the reader for the other kind.
+    """
+    other = "FAP" if kind == "BAP" else "BAP"
+    if raw.header.version.split(".")[0] != _MAJOR[kind]:
+        raise FbaFormatError(
+            raw.path,
+            raw.header.line,
+            f"version {raw.header.version!r} is not a {kind} version ({kind} files are {_MAJOR[kind]}.x, "
+            f"{other} files {_MAJOR[other]}.x); read {other} files with read_{other.lower()} or read_fba",
+        )
+
+
+class MaskLength:
+    """The mask length of a file: set by its first mask, which every later mask must match."""
+
+    def __init__(self, raw: RawFile) -> None:
+        self.raw = raw
+        self.length: int | None = None
+        self._first_line = 0
+
+    def check(self, line: TextLine, length: int, n_flags: int) -> None:
+        """Record or check one mask of ``length`` (``n_flags`` as written) on ``line``.
+
+        Raises:
+            FbaFormatError: the length differs from the first mask's.
+        """
+        if self.length is None:
+            self.length, self._first_line = length, line.number
+        elif length != self.length:
+            raise FbaFormatError(
+                self.raw.path,
+                line.number,
+                f"mask has {n_flags} flags but the first mask (line {self._first_line}) had "
+                f"{self.length}: one file uses one mask length",
+            )
+
+
 def frame_pairs(raw: RawFile) -> Iterator[tuple[int, TextLine, TextLine]]:
     """Yield ``(frame_index, mask_line, value_line)`` for each frame of the body.
 

@@ -102,30 +102,15 @@ def _resolve_unit(raw: _text.RawFile, mask_length: int, source_unit: str | None)
 
 def parse_bap(raw: _text.RawFile, *, source_unit: str | None = None) -> FbaAnimation:
     """Interpret a loaded file as BAP (see :func:`read_bap`)."""
-    if raw.header.version.split(".")[0] != "3":
-        raise FbaFormatError(
-            raw.path,
-            raw.header.line,
-            f"version {raw.header.version!r} is not a BAP version (BAP files are 3.x, FAP files "
-            "2.x); read FAP files with read_fap or read_fba",
-        )
+    _text.check_kind(raw, "BAP")
     quirks: list[str] = []
     rows_values, rows_mask, frame_numbers = [], [], []
-    mask_length: int | None = None
-    first_mask_line = 0
+    masks = _text.MaskLength(raw)
     previous_ids: np.ndarray | None = None
     for frame, mask_line, value_line in _text.frame_pairs(raw):
         flags = _text.parse_flags(raw, mask_line, frame)
         length, ids, n_dropped = _bap_ids(raw, mask_line, flags, previous_ids, quirks)
-        if mask_length is None:
-            mask_length, first_mask_line = length, mask_line.number
-        elif length != mask_length:
-            raise FbaFormatError(
-                raw.path,
-                mask_line.number,
-                f"mask has {len(flags)} flags but the first mask (line {first_mask_line}) had "
-                f"{mask_length}: one file uses one mask length",
-            )
+        masks.check(mask_line, length, len(flags))
         number, tokens = _text.parse_values(raw, value_line, quirks)
         if len(tokens) != sum(flags):
             raise _text.value_count_error(
@@ -142,6 +127,7 @@ def parse_bap(raw: _text.RawFile, *, source_unit: str | None = None) -> FbaAnima
     _text.check_frame_count(raw, len(frame_numbers), quirks)
     if frame_numbers and frame_numbers[0] != 0:
         quirks.append(f"frames numbered from {frame_numbers[0]}")
+    mask_length = masks.length
     if mask_length == NUM_BAPS - 1:
         quirks.append("295-flag masks (Greta): BAP 296 never masked")
     values = np.array(rows_values, np.int64).reshape(-1, NUM_BAPS)

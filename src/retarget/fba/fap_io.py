@@ -56,17 +56,10 @@ def _expected_text(layouts: dict[int, tuple[int, int]]) -> str:
 
 def parse_fap(raw: _text.RawFile) -> FbaAnimation:
     """Interpret a loaded file as FAP (see :func:`read_fap`)."""
-    if raw.header.version.split(".")[0] != "2":
-        raise FbaFormatError(
-            raw.path,
-            raw.header.line,
-            f"version {raw.header.version!r} is not a FAP version (FAP files are 2.x, BAP files "
-            "3.x); read BAP files with read_bap or read_fba",
-        )
+    _text.check_kind(raw, "FAP")
     quirks: list[str] = []
     rows: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
-    mask_length: int | None = None
-    first_mask_line = 0
+    masks = _text.MaskLength(raw)
     for frame, mask_line, value_line in _text.frame_pairs(raw):
         flags = _text.parse_flags(raw, mask_line, frame)
         if len(flags) not in FAP_MASK_LENGTHS:
@@ -75,15 +68,7 @@ def parse_fap(raw: _text.RawFile) -> FbaAnimation:
                 mask_line.number,
                 f"mask has {len(flags)} flags; a FAP mask has 68 flags (69 from Greta)",
             )
-        if mask_length is None:
-            mask_length, first_mask_line = len(flags), mask_line.number
-        elif len(flags) != mask_length:
-            raise FbaFormatError(
-                raw.path,
-                mask_line.number,
-                f"mask has {len(flags)} flags but the first mask (line {first_mask_line}) had "
-                f"{mask_length}: one file uses one mask length",
-            )
+        masks.check(mask_line, len(flags), len(flags))
         number, tokens = _text.parse_values(raw, value_line, quirks)
         layouts = _layouts(flags)
         if len(tokens) not in layouts:
@@ -108,6 +93,7 @@ def parse_fap(raw: _text.RawFile) -> FbaAnimation:
         row_mask = np.array(flags[:NUM_FAPS], bool)
         rows.append((number, values, row_mask, viseme, expression))
     _text.check_frame_count(raw, len(rows), quirks)
+    mask_length = masks.length
     if mask_length == NUM_FAPS + 1:
         quirks.append("69-flag masks (Greta): the 69th flag is ignored")
     if rows and rows[0][0] != 0:
