@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from retarget.behaviours.audio import Audio, read_wav, resample
-from retarget.behaviours.live_visemes import LiveVisemes, replay_live
+from retarget.behaviours.live_visemes import LiveViseme, LiveVisemes, replay_live
 from retarget.behaviours.visemes import visemes_from_audio
 
 FILES = ("speech/the_north_wind_and_the_sun.wav", "speech/sr_english.wav", "fba/xface/sample.wav")
@@ -40,9 +40,8 @@ def main(argv: list[str] | None = None) -> int:
         wav = read_wav(path)
         audio = Audio(resample(wav.samples, wav.sample_rate, RATE_HZ), RATE_HZ)
         offline = visemes_from_audio(audio, fps=args.fps)
-        live = LiveVisemes(args.fps)
-        timed = _Timed(live)
-        frames = replay_live(timed, audio)  # type: ignore[arg-type]
+        timed = _Timed(args.fps)
+        frames = replay_live(timed, audio)
         live_class = np.array([f.viseme[0] for f in frames])
         agree = float(np.mean(live_class == offline.current))
         jaw_r = float(np.corrcoef([f.faps[JAW] for f in frames], offline.faps[:, JAW])[0, 1])
@@ -54,16 +53,17 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-class _Timed:
-    """A LiveVisemes whose updates are timed."""
+class _Timed(LiveVisemes):
+    """LiveVisemes whose updates are timed [ms]."""
 
-    def __init__(self, live: LiveVisemes) -> None:
-        self.live, self.ms = live, []
-        self.fps, self.window_s, self.delay_s = live.fps, live.window_s, live.delay_s
+    def __init__(self, fps: float) -> None:
+        super().__init__(fps)
+        self.ms: list[float] = []
 
-    def update(self, window: Audio, end_s: float):  # noqa: ANN201
+    def update(self, window: Audio, end_s: float) -> LiveViseme:
+        """:meth:`LiveVisemes.update`, timed."""
         start = time.perf_counter()
-        out = self.live.update(window, end_s)
+        out = super().update(window, end_s)
         self.ms.append((time.perf_counter() - start) * 1e3)
         return out
 
