@@ -4,6 +4,7 @@ recorded BAP file, every output readable by other tools' standards, and every ba
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import stat
 import subprocess
@@ -18,8 +19,9 @@ from retarget.avatar import HAND_POINT_SITES, load_avatar
 from retarget.config import RunConfig
 from retarget.fba import read_bap, read_fap
 from retarget.fba.conversion import animation_to_poses
-from retarget.run import OUTPUTS, run
+from retarget.run import OUTPUTS, run, tracker_config
 from retarget.synthetic import render_synthetic_operator, synthetic_camera_config
+from tracking import HeadMotionConfig
 
 HAND_TOLERANCE_M = 0.03
 HEAD_TOLERANCE_DEG = 5.0
@@ -91,6 +93,7 @@ def test_every_output_is_present_and_readable(synthetic_run):
     assert summary["frames"] == clip.frames and summary["source_fps"] == pytest.approx(25.0)
     assert {"decode", "track", "ik", "render"} <= set(summary["stages"])
     assert 0.0 <= summary["hand_tracked_fraction"]["right"] <= 1.0
+    assert summary["nick_cue"] == "foreshortening"  # the paper's camera, 30 deg down
 
 
 def test_bvh_read_back_by_an_independent_parser_matches_the_baps(synthetic_run):
@@ -318,3 +321,10 @@ def test_side_by_side_frame_is_the_resized_input_beside_the_panel_and_reuses_its
     again = _side_by_side(overlay[::-1].copy(), panel, out)
     assert again is out
     np.testing.assert_array_equal(out[:, 852:], panel)
+
+
+def test_the_nick_cue_follows_the_camera_tilt() -> None:
+    """A frontal webcam (tilt 0) gets equation 1 for the nick; the paper's camera keeps the default."""
+    frontal = RunConfig(camera=dataclasses.replace(RunConfig().camera, tilt_down_deg=0.0))
+    assert tracker_config(frontal).head_motion.nick_cue == "relative_motion"
+    assert tracker_config(RunConfig()).head_motion == HeadMotionConfig()

@@ -62,3 +62,13 @@ def test_bench_tracking_skips_a_clip_it_cannot_reencode(tmp_path):
     result = run_script("bench_tracking.py", "--clips", str(bad), "--sizes", "640x480-h264", "--repeats", "1")
     assert result.returncode == 0, result.stderr
     assert "skipped:" in result.stdout and "cannot re-encode" in result.stdout
+
+
+def test_eval_head_pose_says_it_needs_mediapipe_or_prints_its_table():
+    """MediaPipe is the ``bench`` extra, absent from the test venv: a clear exit 2; with it, the table."""
+    result = run_script("eval_head_pose.py", "--clips", "head_stationary.mp4")
+    if result.returncode == 2:
+        assert "needs MediaPipe" in result.stderr and result.stdout == ""
+    else:
+        assert result.returncode == 0, result.stderr
+        assert result.stdout.count("head_stationary.mp4") == 4  # 2 sizes x 2 nick cues

@@ -169,3 +169,31 @@ def test_fixed_paper_gamma_in_the_tracker() -> None:
         shift = (AMPLITUDE_PX * math.sin(2 * math.pi * t / PERIOD_FRAMES), 0.0)
         obs = tracker.process(render_scene(SIZE, head=HeadSpec((320, 200), texture_shift=shift)), 0)
     assert obs.found and obs.turn_deg > 0
+
+
+def test_the_paper_camera_keeps_the_default_nick_cue() -> None:
+    assert HeadMotionConfig().for_camera(30.0) == HeadMotionConfig()
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 14.9, -20.0])
+def test_a_frontal_camera_gets_equation_1_for_the_nick(tilt_deg: float) -> None:
+    config = HeadMotionConfig().for_camera(tilt_deg)
+    assert config.nick_cue == "relative_motion"
+    assert config.nick_foreshortening_deg == HeadMotionConfig().nick_foreshortening_deg
+    assert config.pullback == HeadMotionConfig().pullback
+
+
+def test_the_foreshortening_gain_follows_the_camera_tilt() -> None:
+    """The foreshortening of a nod is tan(tilt) times the nod: a steeper camera sees more of it."""
+    steep = HeadMotionConfig().for_camera(45.0)
+    assert steep.nick_cue == "foreshortening"
+    expected = (
+        HeadMotionConfig().nick_foreshortening_deg * math.tan(math.radians(30)) / math.tan(math.radians(45))
+    )
+    assert steep.nick_foreshortening_deg == pytest.approx(expected)
+    assert HeadMotionConfig(nick_cue="relative_motion").for_camera(20.0).nick_cue == "foreshortening"
+
+
+def test_a_camera_tilt_must_be_finite() -> None:
+    with pytest.raises(ConfigError, match="finite angle"):
+        HeadMotionConfig().for_camera(math.nan)

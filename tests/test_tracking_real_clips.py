@@ -13,7 +13,16 @@ import cv2
 import numpy as np
 import pytest
 
-from tracking import Observation, TargetState, Tracker, TrackerStatus, VideoFileSource, draw_overlay
+from tracking import (
+    HeadMotionConfig,
+    Observation,
+    TargetState,
+    Tracker,
+    TrackerConfig,
+    TrackerStatus,
+    VideoFileSource,
+    draw_overlay,
+)
 
 pytestmark = pytest.mark.shared
 
@@ -24,6 +33,7 @@ BAP_UNITS_PER_DEG = 555.6  # VREng "3.2" BAP values are degrees x 555.6
 NOD_OVER_TURN_STD = 1.5  # head_nodding: std(nick) / std(turn)
 NOD_MIN_NICK_STD_DEG = 4.0
 NOD_BAND_HZ = (0.5, 3.0)  # nods: the nick spectrum's energy there dominates the turn's
+FRONTAL_NICK_SIZE_CORR = 0.8  # head_nodding: nick at 640x360 vs. stretched to 640x480 (0.89 measured)
 STATIONARY_MAX_ABS_DEG = 5.0  # head_stationary: |turn|, |nick| never above this
 STATIONARY_MAX_STD_DEG = 2.0
 NO_FACE_MAX_FRAMES = 5  # no_face: frames with an invented person
@@ -146,6 +156,27 @@ def test_head_nodding_nick_dominates_turn(shared_data: Path) -> None:
     assert nick.std() >= NOD_OVER_TURN_STD * turn.std(), f"nick {nick.std():.1f} turn {turn.std():.1f}"
     fps = 29.97
     assert band_energy(nick, fps, NOD_BAND_HZ) > 2.0 * band_energy(turn, fps, NOD_BAND_HZ)
+
+
+def test_frontal_camera_nick_does_not_depend_on_the_frame_size(shared_data: Path) -> None:
+    """head_nodding seen by a frontal camera, tracked at its own 640x360 and stretched to 640x480: the
+    frontal cue (equation 1, ``for_camera(0)``) gives the same nods at both sizes. The foreshortening
+    cue, meant for a camera 30 deg above, does not: its nick at the two sizes correlates at -0.06
+    (against MediaPipe's head pitch 0.82 and -0.06; equation 1: 0.78 and 0.84,
+    ``scripts/eval_head_pose.py``)."""
+    config = TrackerConfig(head_motion=HeadMotionConfig().for_camera(0.0))
+    nick = {}
+    for size in (None, (640, 480)):
+        tracker = Tracker(config)
+        values = []
+        with VideoFileSource(shared_data / "video" / "head_nodding.mp4") as source:
+            for frame in source:
+                image = frame.image if size is None else cv2.resize(frame.image, size)
+                values.append(tracker.process(image, frame.timestamp_s).nick_deg)
+        nick[size] = np.array(values)
+    native, stretched = nick[None], nick[(640, 480)]
+    assert corr(native, stretched) >= FRONTAL_NICK_SIZE_CORR, f"{corr(native, stretched):.2f}"
+    assert stretched.std() >= NOD_MIN_NICK_STD_DEG, f"nick std {stretched.std():.1f} deg at 640x480"
 
 
 def test_head_stationary_stays_near_zero(shared_data: Path) -> None:

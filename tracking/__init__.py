@@ -4,8 +4,8 @@ Sections 3 to 5 of Schreer et al., "Real-Time Avatar Animation Steered by Live B
 fixed U,V skin-colour thresholds, blob recognition on a sub-sampled image, region growing inside
 bounding boxes, automatic initialisation, the hand-touching-face rule, the hand's own centre at the
 end of a bare arm, Harris features tracked with a dissimilarity check, and head turn (equations 1
-and 2) and nick (the features' foreshortening seen from a camera above; equation 1 on request) with
-a drift pull-back.
+and 2) and nick (the features' foreshortening seen from a camera above; equation 1 for a frontal
+camera, ``HeadMotionConfig().for_camera(tilt_deg)``) with a drift pull-back.
 
 Typical use::
 

@@ -57,8 +57,10 @@ class BlobConfig:
 class TrackerConfig:
     """Every setting of :class:`tracking.Tracker`; the defaults are the paper's mode.
 
-    The one exception: the nick comes from the features' foreshortening (:mod:`tracking.head_motion`);
-    ``head_motion.nick_cue = "relative_motion"`` is the paper's equation 1 for it.
+    The one exception: the nick comes from the features' foreshortening (:mod:`tracking.head_motion`),
+    which suits the paper's camera 30 degrees above the face. ``head_motion.nick_cue =
+    "relative_motion"`` is the paper's equation 1 for it, the better cue for a frontal camera;
+    ``HeadMotionConfig().for_camera(tilt_deg)`` picks one from the camera's tilt.
 
     Attributes:
         skin: fixed U,V skin thresholds.

@@ -36,6 +36,17 @@ in frames ``i-1`` and ``i``, robust to features on a static overlay, a blink or 
 reads as a nod up and is pulled back. ``nick_cue="relative_motion"`` is the paper's equation 1 for
 the nick, with the same ``gamma``.
 
+Which cue suits which camera (:meth:`HeadMotionConfig.for_camera`). The foreshortening of a nod is
+proportional to ``tan(tilt)``: a frontal camera sees almost none of it. Measured against MediaPipe
+face-mesh head pose (``scripts/eval_head_pose.py``) on the frontal clip ``head_nodding.mp4``, the
+foreshortening nick correlates with the reference pitch (passed through the same pull-back) at 0.82
+at the clip's own 640x360, but at -0.06 once the frames are stretched to 640x480. Equation 1 gives
+0.78 and 0.84, and on ``WolfgangLanger_Pexels.mp4`` 0.73 and 0.68 (foreshortening: 0.44 and -0.16).
+So a camera tilted less than ``FORESHORTENING_MIN_TILT_DEG`` gets equation 1. The synthetic figure
+disagrees: equation 1 anticorrelates with its nods seen from above (-0.97) and from its frontal
+camera (-0.77), where the foreshortening gives 0.96 and 0.26. Its smooth skin model is not a face;
+the real clips are. No shared clip is filmed from above.
+
 As the absolute angle cannot be observed, each frame the accumulated angle is multiplied by a factor
 below 1 (``pullback`` 0.97 for the turn, ``nick_pullback`` 0.94 for the nick: time constants of
 about 33 and 17 frames) before the new change is added, so the head returns to the central viewing
@@ -49,6 +60,7 @@ Sign convention (MPEG-4 ``head_yaw`` / ``head_pitch``, frontal camera, image x r
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -59,10 +71,25 @@ import numpy.typing as npt
 from tracking.exceptions import ConfigError
 from tracking.features import FeatureStep, column_median
 
-__all__ = ["NICK_CUES", "HeadMotion", "HeadMotionConfig", "HeadMotionEstimator", "vertical_scale"]
+__all__ = [
+    "FORESHORTENING_MIN_TILT_DEG",
+    "NICK_CUES",
+    "PAPER_TILT_DEG",
+    "HeadMotion",
+    "HeadMotionConfig",
+    "HeadMotionEstimator",
+    "vertical_scale",
+]
 
 NICK_CUES = ("foreshortening", "relative_motion")
 """Valid values of :attr:`HeadMotionConfig.nick_cue`."""
+
+PAPER_TILT_DEG = 30.0
+"""The paper's camera looks this far down [deg]; the default ``nick_foreshortening_deg`` is for it."""
+
+FORESHORTENING_MIN_TILT_DEG = 15.0
+"""A camera tilted down less than this [deg] (a frontal webcam, or one below the eyes) gets equation
+1 for the nick from :meth:`HeadMotionConfig.for_camera`: the foreshortening there is too weak."""
 
 
 @dataclass(frozen=True)
@@ -125,6 +152,28 @@ class HeadMotionConfig:
                 "head_motion: need min_features >= 1 and max_step_deg > 0, got "
                 f"{self.min_features} and {self.max_step_deg}"
             )
+
+    def for_camera(self, tilt_down_deg: float) -> HeadMotionConfig:
+        """This config with the nick cue for a camera looking ``tilt_down_deg`` down at the face.
+
+        From ``FORESHORTENING_MIN_TILT_DEG`` up, the cue is the foreshortening, its gain scaled by
+        ``tan(30 deg) / tan(tilt)`` (the default gain is for the paper's 30 degrees, so that camera
+        gets this config unchanged). Below it, the cue is equation 1 (``"relative_motion"``).
+
+        Args:
+            tilt_down_deg: the camera's downward tilt [deg]; negative when it looks up.
+
+        Returns:
+            A new :class:`HeadMotionConfig` (equal to this one for the paper's camera).
+        """
+        if not math.isfinite(tilt_down_deg):
+            raise ConfigError(f"camera tilt must be a finite angle [deg], got {tilt_down_deg}")
+        if tilt_down_deg < FORESHORTENING_MIN_TILT_DEG:
+            return dataclasses.replace(self, nick_cue="relative_motion")
+        ratio = math.tan(math.radians(PAPER_TILT_DEG)) / math.tan(math.radians(tilt_down_deg))
+        return dataclasses.replace(
+            self, nick_cue="foreshortening", nick_foreshortening_deg=self.nick_foreshortening_deg * ratio
+        )
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import mujoco
@@ -49,6 +50,9 @@ from retarget.fba import write_bap, write_fap
 from retarget.fba.conversion import poses_to_animations
 from retarget.pipeline import Pipeline, PoseFrame
 from retarget.render import AvatarRenderer, Mp4Writer, RenderSettings, write_png
+
+if TYPE_CHECKING:
+    from tracking import TrackerConfig
 
 logger = logging.getLogger(__name__)
 
@@ -162,7 +166,7 @@ def run(
         "latency": [],
     }
     data = mujoco.MjData(avatar.model)
-    tracker = Tracker()
+    tracker = Tracker(tracker_config(config))
     pipeline: Pipeline | None = None
     renderer = avatar_writer = side_writer = None
     side_frame: npt.NDArray[np.uint8] | None = None
@@ -263,7 +267,16 @@ def run(
     write_bvh(avatar, poses, out / "animation.bvh", fps=fps)
     write_tracks_csv(out / "tracks.csv", observations)
     write_png(out / "angles.png", plot_angles(fap.values[:, 47], fap.values[:, 48], fps=fps))
-    summary = _summary(source, observations, pose_frames, pipeline, stage_ms, fps, render)
+    summary = _summary(
+        source,
+        observations,
+        pose_frames,
+        pipeline,
+        stage_ms,
+        fps,
+        render,
+        tracker.config.head_motion.nick_cue,
+    )
     _write_json(out / "summary.json", summary)
     return RunResult(
         out_dir=out, frames=len(observations), fps=fps, poses=poses, pose_frames=pose_frames, summary=summary
@@ -340,6 +353,17 @@ class BehaviourLayers:
             self._microphone.close()
 
 
+def tracker_config(config: RunConfig) -> TrackerConfig:
+    """The tracker's settings for a run: the defaults, with the nick cue for the run's camera.
+
+    A camera looking down by the paper's 30 degrees keeps the foreshortening cue; a frontal one
+    (tilted less than 15 degrees) gets equation 1 (:meth:`tracking.HeadMotionConfig.for_camera`).
+    """
+    from tracking import HeadMotionConfig, TrackerConfig
+
+    return TrackerConfig(head_motion=HeadMotionConfig().for_camera(config.camera.tilt_down_deg))
+
+
 def _calibrate(source: str | Path, config: RunConfig, avatar: Avatar, max_frames: int | None):  # noqa: ANN202
     """A first pass over the first ``calibration_s`` of a file: the operator mapping's calibration.
 
@@ -356,7 +380,7 @@ def _calibrate(source: str | Path, config: RunConfig, avatar: Avatar, max_frames
             limit = int(np.ceil(config.mapping.calibration_s * fps))
             if max_frames is not None:
                 limit = min(limit, max_frames)
-            tracker = Tracker()
+            tracker = Tracker(tracker_config(config))
             for frame in src:
                 if frame.index >= limit:
                     break
@@ -430,7 +454,7 @@ def plot_angles(
     return img
 
 
-def _summary(source, observations, pose_frames, pipeline, stage_ms, fps, render) -> dict:  # noqa: ANN001
+def _summary(source, observations, pose_frames, pipeline, stage_ms, fps, render, nick_cue) -> dict:  # noqa: ANN001
     n = len(observations)
     tracked = {
         side: sum(getattr(o, f"{side}_hand").state.value == "tracked" for o in observations) / n
@@ -450,6 +474,7 @@ def _summary(source, observations, pose_frames, pipeline, stage_ms, fps, render)
         "rendered": bool(render),
         "hand_tracked_fraction": tracked,
         "head_tracked_fraction": sum(o.head.state.value != "lost" for o in observations) / n,
+        "nick_cue": nick_cue,
         "calibration": {
             "calibrated": pipeline.mapping.calibrated,
             "scale": pipeline.mapping.scale,
