@@ -10,7 +10,7 @@ the outputs of one run folder:
   (boxes, skin pixels, features) next to the avatar,
 - ``angles.png``: head turn and nick over time as FAP values (the paper's figure 6),
 - ``summary.json``: frames, source fps, per-stage milliseconds, fraction of frames with each hand
-  tracked, the calibration; written last.
+  tracked, the calibration, the nick cue (from the camera's tilt); written last.
 
 Every file is written under a temporary name and renamed when complete. This module is one of
 the edges allowed to use OpenCV (drawing the overlay and the plot).
