@@ -9,9 +9,10 @@ x right, y down, z away from the camera.
 
 For each clip and nick cue (the default, the foreshortening cue for the paper's camera 30 degrees
 above, and equation 1, which :meth:`tracking.HeadMotionConfig.for_camera` picks for a frontal
-camera), at the clip's own size and stretched to 640x480, it prints the Pearson correlation of the
-tracker's turn and nick with the reference. It gives two figures each: against the reference
-angle itself, and against the reference passed through the tracker's own drift pull-back
+camera), at the clip's own size, scaled uniformly to 1280x720 and stretched to 640x480, it prints
+the Pearson correlation of the tracker's turn and nick with the reference. It gives two figures
+each: against the reference angle itself, and against the reference passed through the tracker's
+own drift pull-back
 (``a_i = k a_(i-1) + (r_i - r_(i-1))``), since the tracker cannot see an absolute angle and
 pulls it back to the centre on purpose.
 
@@ -37,7 +38,9 @@ from tracking import HeadMotionConfig, Tracker, TrackerConfig, VideoFileSource
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = Path(os.environ.get("RETARGET_SHARED_DATA", REPO.parent / "shared" / "data")) / "video"
 CLIPS = ("head_nodding.mp4", "head_stationary.mp4", "WolfgangLanger_Pexels.mp4")
-SIZES = {"native": None, "640x480": (640, 480)}
+SIZES = {"native": None, "1280x720": (1280, 720), "640x480": (640, 480)}
+"""Frame sizes per label: the clip as it is, and resized. The default clips are 640x360, so 1280x720
+scales them uniformly and 640x480 stretches them vertically by 4/3 (a face 1.33 times too tall)."""
 
 
 def _kabsch(reference: npt.NDArray[np.float64], current: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
@@ -68,14 +71,19 @@ def reference_pose(path: Path) -> npt.NDArray[np.float64]:
     median = np.median(np.stack(known), axis=0)
     out = np.full((len(shapes), 2), math.nan)
     for i, shape in enumerate(shapes):
-        if shape is None:
-            continue
-        r = _kabsch(median, shape)
-        # a turn to the person's left is a negative rotation about image y (down); a nod down a
-        # positive rotation about image x (right)
-        out[i, 0] = -math.degrees(math.asin(float(np.clip(-r[2, 0], -1.0, 1.0))))
-        out[i, 1] = math.degrees(math.atan2(r[2, 1], r[2, 2]))
+        if shape is not None:
+            out[i] = turn_and_nick(_kabsch(median, shape))
     return out
+
+
+def turn_and_nick(rotation: npt.NDArray[np.float64]) -> tuple[float, float]:
+    """The tracker's turn and nick [deg] of a head rotation in image axes (x right, y down, z away).
+
+    A turn to the person's left (the face towards image right) is a negative rotation about y; a
+    nod down is a positive rotation about x.
+    """
+    yaw = math.degrees(math.asin(float(np.clip(-rotation[2, 0], -1.0, 1.0))))
+    return -yaw, math.degrees(math.atan2(rotation[2, 1], rotation[2, 2]))
 
 
 def tracked_angles(path: Path, config: TrackerConfig, size: tuple[int, int] | None) -> npt.NDArray:
@@ -141,8 +149,10 @@ def main(argv: list[str] | None = None) -> int:
         for label, size in SIZES.items():
             for cue, head in cues.items():
                 ours = tracked_angles(path, TrackerConfig(head_motion=head), size)
-                nick_k = head.pullback if head.nick_pullback is None else head.nick_pullback
-                back = (pulled_back(ref[:, 0], head.pullback), pulled_back(ref[:, 1], nick_k))
+                back = (
+                    pulled_back(ref[:, 0], head.pullback),
+                    pulled_back(ref[:, 1], head.nick_pullback_factor),
+                )
                 print(
                     f"{path.name:26s} {label:>8s} {cue:31s} | "
                     f"{correlation(ours[:, 0], ref[:, 0]):6.2f} {correlation(ours[:, 0], back[0]):11.2f} | "

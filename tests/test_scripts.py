@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import importlib.util
+import math
 import os
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
+import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "MUJOCO_GL": "egl"}
@@ -71,4 +76,32 @@ def test_eval_head_pose_says_it_needs_mediapipe_or_prints_its_table():
         assert "needs MediaPipe" in result.stderr and result.stdout == ""
     else:
         assert result.returncode == 0, result.stderr
-        assert result.stdout.count("head_stationary.mp4") == 4  # 2 sizes x 2 nick cues
+        assert result.stdout.count("head_stationary.mp4") == 6  # 3 sizes x 2 nick cues
+
+
+def _load_script(name: str):  # noqa: ANN202 - a module
+    spec = importlib.util.spec_from_file_location(name.removesuffix(".py"), REPO / "scripts" / name)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_eval_head_pose_reads_turn_and_nick_from_a_rotation_with_the_trackers_signs():
+    """What the script does without MediaPipe: Kabsch, the angle signs, the pull-back, correlation."""
+    eval_head_pose = _load_script("eval_head_pose.py")
+    a = np.radians(12.0)
+    nod_down = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    to_left = np.array([[np.cos(-a), 0, np.sin(-a)], [0, 1, 0], [-np.sin(-a), 0, np.cos(-a)]])
+    points = np.random.default_rng(1).normal(size=(50, 3))
+    points -= points.mean(axis=0)
+    for rotation in (nod_down, to_left, nod_down @ to_left):
+        assert np.allclose(eval_head_pose._kabsch(points, points @ rotation.T), rotation)
+    # nose (z < 0, towards the camera) moves down / towards image right
+    assert np.allclose(eval_head_pose.turn_and_nick(nod_down), (0.0, 12.0))
+    assert np.allclose(eval_head_pose.turn_and_nick(to_left), (12.0, 0.0))
+    assert (nod_down @ [0, 0, -1])[1] > 0 and (to_left @ [0, 0, -1])[0] > 0
+    step = np.r_[np.zeros(3), np.full(5, 10.0)]
+    back = eval_head_pose.pulled_back(step, 0.5)
+    assert np.allclose(back, [0, 0, 0, 10, 5, 2.5, 1.25, 0.625])
+    assert math.isnan(eval_head_pose.correlation(np.ones(5), np.arange(5.0)))
+    assert eval_head_pose.correlation(np.arange(5.0), -np.arange(5.0)) == pytest.approx(-1.0)

@@ -225,6 +225,14 @@ def test_region_measures_match_its_pixels() -> None:
             cell = Box(5 + stride * c, 9 + stride * r, 5 + stride * (c + 1), 9 + stride * (r + 1))
             cut = region.without([cell])
             assert (cut.area_px, cut.centroid, cut.box) == (region.area_px, region.centroid, region.box)
+        r, c = int(rows[0]), int(cols[0])  # a box over a set cell: that cell goes, the rest stays
+        cell = Box(5 + stride * c, 9 + stride * r, 5 + stride * (c + 1), 9 + stride * (r + 1))
+        cleared = mask.copy()
+        cleared[r, c] = 0
+        expected = Region.from_mask(region.roi, cleared, stride)
+        cut = region.without([cell])
+        assert (cut.area_px, cut.centroid, cut.box) == (expected.area_px, expected.centroid, expected.box)
+        assert cut.area_px == region.area_px - stride**2
 
 
 def test_box_overlap_agrees_with_intersection() -> None:

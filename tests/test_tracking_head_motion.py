@@ -99,6 +99,7 @@ def test_equations_1_and_2() -> None:
     assert m.turn_rate_deg == pytest.approx(math.degrees(math.sin(math.radians(4.0))))
     assert m.nick_rate_deg == pytest.approx(math.degrees(math.sin(math.radians(-2.0))))
     assert m.turn_deg == pytest.approx(m.turn_rate_deg)
+    assert math.isnan(m.vertical_scale)  # the foreshortening cue's measure is not computed
     held = estimator.hold()  # no measurement: pulled back towards the centre
     assert held.turn_deg == pytest.approx(0.5 * m.turn_deg)
     assert not held.valid
@@ -169,6 +170,11 @@ def test_fixed_paper_gamma_in_the_tracker() -> None:
         shift = (AMPLITUDE_PX * math.sin(2 * math.pi * t / PERIOD_FRAMES), 0.0)
         obs = tracker.process(render_scene(SIZE, head=HeadSpec((320, 200), texture_shift=shift)), 0)
     assert obs.found and obs.turn_deg > 0
+
+
+def test_nick_pullback_factor_falls_back_to_the_turn_factor() -> None:
+    assert HeadMotionConfig(pullback=0.9, nick_pullback=None).nick_pullback_factor == 0.9
+    assert HeadMotionConfig(pullback=0.9, nick_pullback=0.8).nick_pullback_factor == 0.8
 
 
 def test_the_paper_camera_keeps_the_default_nick_cue() -> None:

@@ -41,13 +41,22 @@ MAX_HEAD_JUMP_PX = 40.0  # Wolfgang: face centre moves at most this far between 
 MIN_HEAD_TRACKED_FRACTION = 0.95
 
 
-def track_clip(path: Path) -> tuple[list[Observation], list[np.ndarray], Tracker]:
-    tracker = Tracker()
+def track_clip(
+    path: Path,
+    config: TrackerConfig | None = None,
+    size: tuple[int, int] | None = None,
+    *,
+    keep_frames: bool = True,
+) -> tuple[list[Observation], list[np.ndarray], Tracker]:
+    """Track a clip, each frame resized to ``size`` (bilinear) if given; the frames are kept if asked."""
+    tracker = Tracker(config)
     observations, frames = [], []
     with VideoFileSource(path) as source:
         for frame in source:
-            observations.append(tracker.process(frame.image, frame.timestamp_s))
-            frames.append(frame.image)
+            image = frame.image if size is None else cv2.resize(frame.image, size)
+            observations.append(tracker.process(image, frame.timestamp_s))
+            if keep_frames:
+                frames.append(image)
     return observations, frames, tracker
 
 
@@ -161,20 +170,15 @@ def test_head_nodding_nick_dominates_turn(shared_data: Path) -> None:
 def test_frontal_camera_nick_does_not_depend_on_the_frame_size(shared_data: Path) -> None:
     """head_nodding seen by a frontal camera, tracked at its own 640x360 and stretched to 640x480: the
     frontal cue (equation 1, ``for_camera(0)``) gives the same nods at both sizes. The foreshortening
-    cue, meant for a camera 30 deg above, does not: its nick at the two sizes correlates at -0.06
-    (against MediaPipe's head pitch 0.82 and -0.06; equation 1: 0.78 and 0.84,
-    ``scripts/eval_head_pose.py``)."""
+    cue does not: its nick at the two sizes correlates at -0.06, as the head box (cut at 1.5 widths)
+    drops the stretched face's chin (against MediaPipe's head pitch 0.82 and -0.06; equation 1: 0.78
+    and 0.84, ``scripts/eval_head_pose.py``)."""
     config = TrackerConfig(head_motion=HeadMotionConfig().for_camera(0.0))
-    nick = {}
-    for size in (None, (640, 480)):
-        tracker = Tracker(config)
-        values = []
-        with VideoFileSource(shared_data / "video" / "head_nodding.mp4") as source:
-            for frame in source:
-                image = frame.image if size is None else cv2.resize(frame.image, size)
-                values.append(tracker.process(image, frame.timestamp_s).nick_deg)
-        nick[size] = np.array(values)
-    native, stretched = nick[None], nick[(640, 480)]
+    path = shared_data / "video" / "head_nodding.mp4"
+    native, stretched = (
+        np.array([o.nick_deg for o in track_clip(path, config, size, keep_frames=False)[0]])
+        for size in (None, (640, 480))
+    )
     assert corr(native, stretched) >= FRONTAL_NICK_SIZE_CORR, f"{corr(native, stretched):.2f}"
     assert stretched.std() >= NOD_MIN_NICK_STD_DEG, f"nick std {stretched.std():.1f} deg at 640x480"
 
@@ -192,16 +196,12 @@ def test_head_stationary_stays_near_zero(shared_data: Path) -> None:
 # ------------------------------------------------------------------------------ negatives
 @pytest.mark.parametrize("name", ["head_stationary.mp4", "head_nodding.mp4"])
 def test_neck_is_not_a_hand_in_a_4_3_frame(shared_data: Path, name: str) -> None:
-    """Head-and-shoulders clips without hands, stretched to 640x480 as a 4:3 camera would frame
-    them: the neck, cut off the face by a beard or the shadow under the chin, is not a hand (it
-    was the left hand on 456 of 480 frames of head_stationary)."""
-    tracker = Tracker()
-    with_hand = 0
-    with VideoFileSource(shared_data / "video" / name) as source:
-        for frame in source:
-            image = cv2.resize(frame.image, (640, 480), interpolation=cv2.INTER_LINEAR)
-            obs = tracker.process(image, frame.timestamp_s)
-            with_hand += obs.right_hand.is_known or obs.left_hand.is_known
+    """Head-and-shoulders clips without hands (640x360), stretched to 640x480 as a capture set to
+    the wrong aspect gives them: the neck, cut off the face by a beard or the shadow under the chin,
+    is not a hand (a hand was reported on 466 of 480 frames of head_stationary and 176 of 270 of
+    head_nodding before the neck rule)."""
+    observations, _, _ = track_clip(shared_data / "video" / name, size=(640, 480), keep_frames=False)
+    with_hand = sum(o.right_hand.is_known or o.left_hand.is_known for o in observations)
     assert with_hand <= NO_FACE_MAX_FRAMES, f"a hand was reported on {with_hand} frames"
 
 

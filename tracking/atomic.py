@@ -3,7 +3,9 @@
 The content goes to a temporary file beside the target, is flushed to disk, gets the usual file
 mode (0666 less the umask, as ``open`` would give; ``mkstemp`` alone makes 0600), and is renamed
 over the target in one step. Here, in ``tracking`` (which never imports ``retarget``), so that
-``tracks.csv`` and every output of ``retarget`` are written the same way.
+``tracks.csv`` and ``retarget``'s text, animation and PNG outputs are written the same way. MP4 files
+are not: ffmpeg writes them under a temporary name, and ``retarget.render.Mp4Writer`` renames them
+when complete, without the flush to disk.
 """
 
 from __future__ import annotations

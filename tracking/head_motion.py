@@ -36,16 +36,22 @@ in frames ``i-1`` and ``i``, robust to features on a static overlay, a blink or 
 reads as a nod up and is pulled back. ``nick_cue="relative_motion"`` is the paper's equation 1 for
 the nick, with the same ``gamma``.
 
-Which cue suits which camera (:meth:`HeadMotionConfig.for_camera`). The foreshortening of a nod is
-proportional to ``tan(tilt)``: a frontal camera sees almost none of it. Measured against MediaPipe
-face-mesh head pose (``scripts/eval_head_pose.py``) on the frontal clip ``head_nodding.mp4``, the
-foreshortening nick correlates with the reference pitch (passed through the same pull-back) at 0.82
-at the clip's own 640x360, but at -0.06 once the frames are stretched to 640x480. Equation 1 gives
-0.78 and 0.84, and on ``WolfgangLanger_Pexels.mp4`` 0.73 and 0.68 (foreshortening: 0.44 and -0.16).
-So a camera tilted less than ``FORESHORTENING_MIN_TILT_DEG`` gets equation 1. The synthetic figure
-disagrees: equation 1 anticorrelates with its nods seen from above (-0.97) and from its frontal
-camera (-0.77), where the foreshortening gives 0.96 and 0.26. Its smooth skin model is not a face;
-the real clips are. No shared clip is filmed from above.
+Which cue suits which camera (:meth:`HeadMotionConfig.for_camera`). Measured with
+``scripts/eval_head_pose.py`` against MediaPipe face-mesh head pose on the three frontal shared
+clips (correlation with the reference pitch passed through the same pull-back; at the clips' own
+640x360 / scaled to 1280x720 / stretched to 640x480):
+
+- head_nodding: foreshortening 0.82 / 0.88 / -0.06, equation 1 0.78 / 0.80 / 0.84;
+- WolfgangLanger_Pexels (a hand over the face): 0.44 / -0.53 / -0.16 against 0.73 / 0.73 / 0.68;
+- head_stationary (head almost still): -0.09 / 0.10 / -0.25 against 0.50 / 0.68 / 0.60.
+
+So a camera tilted less than ``FORESHORTENING_MIN_TILT_DEG`` gets equation 1; no shared clip is
+filmed from above, where the foreshortening cue was designed and tested (the synthetic operator:
+0.96, equation 1 -0.97; its frontal camera 0.26 and -0.77, but its smooth skin model is not a face).
+The foreshortening cue's collapse on stretched frames comes from the head box, cut at
+``MotionConfig.head_max_aspect`` = 1.5 widths: a face stretched 4/3 loses its chin, and the features
+there. With 2.0, head_nodding's foreshortening nick gives 0.95 at 640x360 and 0.84 stretched; that
+default is not changed yet, as it moves every tracked output the project's figures quote.
 
 As the absolute angle cannot be observed, each frame the accumulated angle is multiplied by a factor
 below 1 (``pullback`` 0.97 for the turn, ``nick_pullback`` 0.94 for the nick: time constants of
@@ -89,7 +95,8 @@ PAPER_TILT_DEG = 30.0
 
 FORESHORTENING_MIN_TILT_DEG = 15.0
 """A camera tilted down less than this [deg] (a frontal webcam, or one below the eyes) gets equation
-1 for the nick from :meth:`HeadMotionConfig.for_camera`: the foreshortening there is too weak."""
+1 for the nick from :meth:`HeadMotionConfig.for_camera`: it measured better on the three frontal
+shared clips (module docstring)."""
 
 
 @dataclass(frozen=True)
@@ -153,12 +160,18 @@ class HeadMotionConfig:
                 f"{self.min_features} and {self.max_step_deg}"
             )
 
+    @property
+    def nick_pullback_factor(self) -> float:
+        """The pull-back factor applied to the nick: ``nick_pullback``, or ``pullback`` when unset."""
+        return self.pullback if self.nick_pullback is None else self.nick_pullback
+
     def for_camera(self, tilt_down_deg: float) -> HeadMotionConfig:
         """This config with the nick cue for a camera looking ``tilt_down_deg`` down at the face.
 
         From ``FORESHORTENING_MIN_TILT_DEG`` up, the cue is the foreshortening, its gain scaled by
         ``tan(30 deg) / tan(tilt)`` (the default gain is for the paper's 30 degrees, so that camera
-        gets this config unchanged). Below it, the cue is equation 1 (``"relative_motion"``).
+        gets this config unchanged). Below it, the cue is equation 1 (``"relative_motion"``). The
+        cue is picked from the tilt whatever ``nick_cue`` this config had.
 
         Args:
             tilt_down_deg: the camera's downward tilt [deg]; negative when it looks up.
@@ -189,7 +202,7 @@ class HeadMotion:
         dv_px: relative vertical feature motion, equation 1 [px].
         valid: False when this frame gave no change (too few features, occlusion, outlier).
         vertical_scale: vertical scale of the features from the previous frame to this one [-]
-            (1 = unchanged; NaN when not measured).
+            (1 = unchanged; NaN when not measured, and with the ``relative_motion`` cue).
     """
 
     turn_deg: float
@@ -291,14 +304,17 @@ class HeadMotionEstimator:
         dv = float(med[3] - med[1]) - (face_mean_current_px[1] - face_mean_previous_px[1])
         gamma = self.gamma(face_width_px)
         turn_rate = math.degrees(math.sin(math.radians(gamma * du)))
-        height = face_width_px if face_height_px is None else face_height_px
-        scale = vertical_scale(step.previous_px, step.current_px, c.min_pair_separation * height)
+        scale = math.nan  # measured only for the foreshortening cue, which needs it
         if c.nick_cue == "relative_motion":
             nick_rate = math.degrees(math.sin(math.radians(gamma * dv)))
-        elif math.isfinite(scale):
-            nick_rate = math.degrees(math.sin(math.radians(c.nick_foreshortening_deg * (1.0 - scale))))
         else:
-            nick_rate = 0.0
+            height = face_width_px if face_height_px is None else face_height_px
+            scale = vertical_scale(step.previous_px, step.current_px, c.min_pair_separation * height)
+            nick_rate = (
+                math.degrees(math.sin(math.radians(c.nick_foreshortening_deg * (1.0 - scale))))
+                if math.isfinite(scale)
+                else 0.0
+            )
         if max(abs(turn_rate), abs(nick_rate)) > c.max_step_deg:
             return self._step(0.0, 0.0, du, dv, valid=False, scale=scale)
         return self._step(turn_rate, nick_rate, du, dv, valid=True, scale=scale)
@@ -315,5 +331,5 @@ class HeadMotionEstimator:
     ) -> HeadMotion:
         c = self.config
         self._turn = c.pullback * self._turn + turn_rate
-        self._nick = (c.pullback if c.nick_pullback is None else c.nick_pullback) * self._nick + nick_rate
+        self._nick = c.nick_pullback_factor * self._nick + nick_rate
         return HeadMotion(self._turn, self._nick, turn_rate, nick_rate, du, dv, valid, scale)
