@@ -6,13 +6,16 @@ import os
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 import pytest
 
 from retarget.avatar import load_avatar
 from retarget.exceptions import RetargetError
-from retarget.fba import BAPS, read_bap
+from retarget.fba import read_bap
+from retarget.net import FbaReceiver
+from retarget.net.codec import BAP_QUANT_STEP
 from retarget.run import run
 from retarget.streaming import FrameStreamer, parse_address, receive
 
@@ -24,7 +27,7 @@ def _assert_within_half_step(folder, quant_scale: int) -> None:
     """The received BAPs equal the sent file's within half a quantiser step, where animated."""
     ours = read_bap(folder / "sent" / "animation.bap")
     theirs = read_bap(folder / "received" / "animation.bap")
-    half_step = np.array([b.quant_step for b in BAPS], dtype=float) * quant_scale / 2
+    half_step = BAP_QUANT_STEP * quant_scale / 2
     animated = ours.mask[0]
     assert np.all(np.abs(ours.values - theirs.values)[:, animated] <= half_step[animated])
 
@@ -130,11 +133,21 @@ def test_websocket_stream_reaches_a_client_joining_before_the_first_frame(tmp_pa
     _assert_within_half_step(tmp_path, streamer.encoder.quant_scale)
 
 
-def test_websocket_client_joining_mid_stream_decodes_from_its_first_frame(tmp_path):
+@pytest.mark.parametrize("udp_too", [False, True], ids=["websocket", "websocket+udp"])
+def test_websocket_client_joining_mid_stream_decodes_from_its_first_frame(tmp_path, request, udp_too):
     """A browser that joins after the stream started gets an intra frame at once, not P frames it
-    cannot decode until the next periodic intra frame (50 frames later at the default)."""
+    cannot decode until the next periodic intra frame (frame 50 at the default interval: the
+    client joins after frame 10).
+
+    With UDP as well, both transports carry the same packets from one encoder: the intra frame
+    forced at the join reaches the UDP receiver too.
+    """
     avatar = load_avatar()
-    streamer = FrameStreamer(avatar, None, None, ws_listen=("127.0.0.1", 0))
+    udp = FbaReceiver("127.0.0.1", 0) if udp_too else None
+    if udp is not None:
+        request.addfinalizer(udp.close)
+    fba_to = ("127.0.0.1", udp.port) if udp is not None else None
+    streamer = FrameStreamer(avatar, fba_to, None, ws_listen=("127.0.0.1", 0))
     assert streamer.websocket is not None
     joint = avatar.joint("r_shoulder_flexion").qpos_index
 
@@ -145,6 +158,7 @@ def test_websocket_client_joining_mid_stream_decodes_from_its_first_frame(tmp_pa
 
     for k in range(10):  # nobody listens yet
         send(k)
+    bytes_before_join = streamer.bytes
     outcome: dict = {}
 
     def listen() -> None:
@@ -167,6 +181,21 @@ def test_websocket_client_joining_mid_stream_decodes_from_its_first_frame(tmp_pa
     assert "error" not in outcome, outcome.get("error")
     result = outcome["result"]
     assert result.frames == 20 and result.stats.dropped_total == 0
+    # the WebSocket client got exactly the packets counted from the join on
+    assert result.stats.bytes == streamer.bytes - bytes_before_join
+    if udp is None:
+        return
+    frames = []
+    deadline = time.monotonic() + 10
+    while len(frames) < 30 and time.monotonic() < deadline:
+        frames += udp.poll(0.05)
+    frames += udp.flush()
+    assert udp.stats.lost == 0 and udp.stats.dropped_total == 0
+    assert [f.timestamp_ms for f in frames] == [k * 40 for k in range(30)]
+    assert frames[10].intra is True  # the intra frame forced by the join reached UDP too
+    assert [k for k, f in enumerate(frames) if f.intra] == [0, 10]
+    assert streamer.sender is not None
+    assert streamer.bytes == streamer.sender.bytes_sent == udp.stats.bytes  # one encoder: each packet once
 
 
 def test_send_cli_with_a_file_waits_for_its_websocket_client(tmp_path, shared_data):

@@ -580,3 +580,30 @@ def test_wait_for_client_returns_when_one_connects_and_times_out_without():
         assert server.clients == 1
         thread.join(WAIT_S)
         assert joined.is_set()
+
+
+def test_pump_counts_each_client_opened_once_with_those_wait_for_client_opened(
+    bc: WebSocketBroadcaster,
+) -> None:
+    """pump()'s return is the streamer's cue for an intra frame: every new client in one pump."""
+    assert bc.pump() == 0
+    with contextlib.ExitStack() as stack:
+
+        def connect_raw(path: str = "/fba") -> None:
+            sock = stack.enter_context(socket.create_connection(bc.address, timeout=WAIT_S))
+            sock.sendall(_request(path))
+
+        connect_raw()
+        assert bc.wait_for_client(WAIT_S)
+        assert bc.pump() == 1  # opened by wait_for_client, counted by the next pump
+        assert bc.pump() == 0
+        connect_raw()
+        connect_raw("/nope")  # refused: not counted
+        connect_raw()
+        opened = 0
+        deadline = time.monotonic() + WAIT_S
+        while (bc.clients < 3 or bc.stats.rejected_total < 1) and time.monotonic() < deadline:
+            opened += bc.pump(0.005)
+        assert opened == 2 and bc.clients == bc.stats.opened == 3
+        assert bc.stats.rejected["not_found"] == 1
+        assert bc.pump(0.01) == 0

@@ -89,7 +89,6 @@ class FrameStreamer:
         self.websocket = None
         if ws_listen is not None:
             self.websocket = WebSocketBroadcaster(ws_listen[0], ws_listen[1], allow_remote=allow_remote)
-        self._ws_opened = 0
         self.frames = 0
         self.bytes = 0
 
@@ -103,9 +102,7 @@ class FrameStreamer:
             timestamp_ms=int(round(time_s * 1e3)) & 0xFFFFFFFF,
         )
         if self.websocket is not None:
-            self.websocket.pump()  # before encoding: a client that just joined gets an intra frame
-            if self.websocket.stats.opened > self._ws_opened:
-                self._ws_opened = self.websocket.stats.opened
+            if self.websocket.pump():  # before encoding: a client that just joined gets an intra frame
                 self.encoder.force_intra()
         if self.sender is not None or self.websocket is not None:
             packet = self.encoder.encode(frame)
@@ -113,7 +110,7 @@ class FrameStreamer:
             if self.sender is not None:
                 self.sender.send_packet(packet)
             if self.websocket is not None:
-                self.websocket.send(packet, pump=False)
+                self.websocket.send(packet, pump=False)  # no handshake between force_intra and here
         if self.vmc is not None:
             self.vmc.send(qpos, fap=frame, time_s=time_s)
         self.frames += 1

@@ -263,6 +263,7 @@ class WebSocketBroadcaster:
         self._selector.register(listener, selectors.EVENT_READ, None)
         self._conns: list[_Client] = []
         self._open = 0
+        self._reported_opened = 0  # stats.opened when pump() last returned
         self._closed = False
 
     # ------------------------------------------------------------ public API
@@ -281,7 +282,10 @@ class WebSocketBroadcaster:
     def send(self, packet: bytes, *, pump: bool = True) -> int:
         """Service the sockets, then queue ``packet`` as one binary frame to every open client.
 
-        ``pump=False`` skips the servicing, for a caller that has just called :meth:`pump`.
+        ``pump=False`` skips the servicing, for a caller that has just called :meth:`pump` and
+        encoded ``packet`` after it: :class:`~retarget.streaming.FrameStreamer` forces an intra frame
+        when :meth:`pump` reports a new client, and a client completing its handshake inside this
+        call's own pump would instead get a P frame whose reference it never had.
 
         Never blocks: what a socket does not take now waits in the client's queue; a client whose
         queue is full is dropped (:attr:`BroadcastStats.dropped_slow`).
@@ -301,27 +305,37 @@ class WebSocketBroadcaster:
         frame = encode_frame(OP_BINARY, bytes(packet))
         return sum(self._queue(c, frame, _DATA) for c in list(self._conns) if c.state == _OPEN)
 
-    def pump(self, timeout_s: float = 0.0) -> None:
+    def pump(self, timeout_s: float = 0.0) -> int:
         """Accept connections, complete handshakes, read client frames and write queued data.
 
         Args:
             timeout_s: wait up to this long for socket activity [s] (0 = only what is ready now).
 
+        Returns:
+            The number of clients whose WebSocket handshake completed during this call, or during
+            a :meth:`wait_for_client` since the previous call: each new client is counted by one
+            pump. They receive from the next :meth:`send` on, so a stream of predictive frames
+            should send an intra frame next.
+
         Raises:
             StreamError: the broadcaster is closed.
         """
-        if self._closed:
-            raise StreamError(f"the WebSocket broadcaster on {self.url} is closed")
-        self._service(timeout_s)
+        self._pump(timeout_s)
+        opened = self.stats.opened - self._reported_opened
+        self._reported_opened = self.stats.opened
+        return opened
 
     def wait_for_client(self, timeout_s: float) -> bool:
-        """Serve connections until a client is open or ``timeout_s`` [s] passed; True if one is."""
+        """Serve connections until a client is open or ``timeout_s`` [s] passed; True if one is.
+
+        The clients it opens are counted by the next :meth:`pump`'s return.
+        """
         deadline = time.monotonic() + timeout_s
         while self.clients < 1:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return False
-            self.pump(min(0.1, remaining))
+            self._pump(min(0.1, remaining))
         return True
 
     def close(self, timeout_s: float = 0.5) -> None:
@@ -354,6 +368,11 @@ class WebSocketBroadcaster:
         self.close()
 
     # ------------------------------------------------------------ internals
+
+    def _pump(self, timeout_s: float) -> None:
+        if self._closed:
+            raise StreamError(f"the WebSocket broadcaster on {self.url} is closed")
+        self._service(timeout_s)
 
     def _service(self, timeout_s: float) -> None:
         for key, events in self._selector.select(max(0.0, timeout_s)):
