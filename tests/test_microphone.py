@@ -419,3 +419,16 @@ def test_microphone_option_errors_are_one_line(tmp_path):
     result = cli("run", "--camera", "0", "--microphone", "oss:/dev/nonexistent", "--out", str(tmp_path / "o"))
     assert result.returncode != 0 and result.stderr.count("\n") == 1, result.stderr
     assert "microphone" in result.stderr and "oss:/dev/nonexistent" in result.stderr
+
+
+def test_threshold_before_any_audio_is_that_of_the_known_floor():
+    """threshold_db is floor + vad_margin_db (at least silence_dbfs) from the start, as documented."""
+    assert LiveVisemes(FPS, floor_db=-40.0).threshold_db == -30.0
+    assert LiveVisemes(FPS, floor_db=-80.0).threshold_db == -60.0  # silence_dbfs
+    assert LiveVisemes(FPS).threshold_db == -60.0  # no floor known yet
+    live = LiveVisemes(FPS, floor_db=-40.0)
+    drive(live, vowel(0.5) + noise(0.5))
+    s = live.settings
+    assert live.threshold_db == max(live.noise_floor_db + s.vad_margin_db, s.silence_dbfs)
+    live.reset()  # a new stream starts again from the known floor
+    assert live.threshold_db == -30.0

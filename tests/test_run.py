@@ -328,3 +328,27 @@ def test_the_nick_cue_follows_the_camera_tilt() -> None:
     frontal = RunConfig(camera=dataclasses.replace(RunConfig().camera, tilt_down_deg=0.0))
     assert tracker_config(frontal).head_motion.nick_cue == "relative_motion"
     assert tracker_config(RunConfig()).head_motion == HeadMotionConfig()
+
+
+@pytest.mark.parametrize(
+    ("width", "height", "panel_height", "left_width"),
+    [
+        (103, 100, None, 124),
+        (1280, 720, 488, 868),
+        (640, 360, 480, 852),
+        (641, 359, None, 638),
+        (99, 77, 120, 154),
+    ],
+)
+def test_the_side_by_side_writer_size_is_the_size_of_the_frames_it_is_given(
+    width: int, height: int, panel_height: int | None, left_width: int
+) -> None:
+    """One width for the side-by-side writer and each composed frame (103x100: 282 vs 284 once)."""
+    from retarget.run import _avatar_size, _left_panel_width, _side_by_side
+
+    panel_w, panel_h = _avatar_size(height) if panel_height is None else (640, panel_height)
+    writer_w = _left_panel_width(width, height, panel_h) + panel_w  # the size run() opens the writer at
+    assert writer_w == left_width + panel_w  # the input resized to the panel's height, rounded, even
+    overlay = np.zeros((height, width, 3), np.uint8)
+    panel = np.zeros((panel_h, panel_w, 3), np.uint8)
+    assert _side_by_side(overlay, panel).shape == (panel_h, writer_w, 3)

@@ -113,10 +113,8 @@ class Pipeline:
         self.mapping.observe(obs)
         targets: dict[str, npt.NDArray[np.float64] | None] = {}
         status: dict[str, str] = {}
-        head = obs.head
-        face_seen = head.state.value in _USABLE_STATES and all(math.isfinite(v) for v in head.face_center_px)
-        face_px = head.face_center_px if face_seen else None
-        head_width = float(head.box.x1 - head.box.x0) if face_seen else 0.0
+        # a lost head has a NaN face centre and an empty box: hand_target keeps the hand plane
+        face_px, head_width = obs.head.face_center_px, obs.head.box.width
         for side in SIDES:
             hand = obs.right_hand if side == "right" else obs.left_hand
             usable = hand.state.value in _USABLE_STATES and all(math.isfinite(v) for v in hand.point_px)

@@ -197,7 +197,7 @@ def run(
                         size = avatar_size or _avatar_size(height)
                         renderer = AvatarRenderer(avatar.model, RenderSettings(*size))
                         avatar_writer = Mp4Writer(out / "avatar.mp4", fps=fps, size=size)
-                        side_w = (width * size[1] // height) // 2 * 2 + size[0]
+                        side_w = _left_panel_width(width, height, size[1]) + size[0]
                         side_writer = Mp4Writer(out / "side_by_side.mp4", fps=fps, size=(side_w, size[1]))
                 try:
                     obs = tracker.process(image, frame.timestamp_s)
@@ -396,6 +396,14 @@ def _calibrate(source: str | Path, config: RunConfig, avatar: Avatar, max_frames
     return mapping if mapping.calibrated else None
 
 
+def _left_panel_width(width: int, height: int, panel_height: int) -> int:
+    """Width [px] of a width x height input resized to ``panel_height``, rounded, then down to even.
+
+    The one formula for the side-by-side video's writer size and for each frame it is given.
+    """
+    return int(round(width * (panel_height / height))) // 2 * 2
+
+
 def _side_by_side(
     overlay_bgr: npt.NDArray[np.uint8],
     panel_rgb: npt.NDArray[np.uint8],
@@ -406,8 +414,7 @@ def _side_by_side(
     ``out``: a frame of the right size to fill (reused from frame to frame), else a new one.
     """
     h = panel_rgb.shape[0]
-    scale = h / overlay_bgr.shape[0]
-    w = (int(round(overlay_bgr.shape[1] * scale))) // 2 * 2
+    w = _left_panel_width(overlay_bgr.shape[1], overlay_bgr.shape[0], h)
     if out is None or out.shape != (h, w + panel_rgb.shape[1], 3):
         out = np.empty((h, w + panel_rgb.shape[1], 3), np.uint8)
     left = cv2.resize(overlay_bgr, (w, h), interpolation=cv2.INTER_LINEAR)

@@ -153,7 +153,7 @@ class LiveVisemes:
             )
         self.window_s = float(window_s)
         self._initial_floor = None if floor_db is None else float(floor_db)
-        ramp = MouthRamp(self.fps, self.settings.transition_s).ramp
+        ramp = MouthRamp.frames(self.fps, self.settings.transition_s)
         self._step_limit = _FULL_RANGE * self.settings.intensity / ramp
         self.reset()
 
@@ -171,7 +171,9 @@ class LiveVisemes:
         )
         self._counted_j = -1  # analysis frames up to here are in _speech_db (those of speech)
         self._mouth = MouthRamp(self.fps, self.settings.transition_s)
-        self._threshold_db = self.settings.silence_dbfs
+        self._threshold_db = self.settings.silence_dbfs  # that of voice_activity, from a known floor
+        if self._floor_db is not None:
+            self._threshold_db = max(self._floor_db + self.settings.vad_margin_db, self._threshold_db)
         self._reference_db: float | None = None  # the loud speech level, once enough is heard
         self._faps = np.zeros(NUM_FAPS)
         self._mask = mouth_faps(np.zeros((1, 4), dtype=np.int64), np.zeros(1), 1.0)[1][0]

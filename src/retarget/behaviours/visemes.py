@@ -613,11 +613,16 @@ class MouthRamp:
     """
 
     def __init__(self, fps: float, transition_s: float) -> None:
-        self.ramp = max(1, round(transition_s * fps))
+        self.ramp = self.frames(fps, transition_s)
         self.current: int | None = None  # the first frame's viseme is shown at once
         self.previous = 0
         self.since = self.ramp
         self.scale = 0.0
+
+    @staticmethod
+    def frames(fps: float, transition_s: float) -> int:
+        """The blend's length in video frames (``ramp``), at least 1 [-]."""
+        return max(1, round(transition_s * fps))
 
     def fap1(self, current: int) -> tuple[int, int, int, int]:
         """FAP 1 of the next frame, whose pooled viseme is ``current``."""
