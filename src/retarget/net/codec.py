@@ -2,23 +2,28 @@
 
 In the spirit of the standard's FBA stream (quantised values, masks, intra and predictive frames,
 adaptive arithmetic coding), not bit-exact with it. One packet carries one frame: the BAP and the
-FAP of that frame share it. Format version 2 (version 1 spent 17 bytes a frame on its header and CRC).
+FAP of that frame share it. Format version 3. Version 1 spent 17 bytes a frame on its header and
+CRC; version 2 had a 1-byte stream id, so a restarted sender drew its old id again once in 256
+restarts and its receiver dropped the new stream's frames as stale ones of the old stream.
 
 Byte layout (big-endian)::
 
-    byte 0       bits 7-5 magic 0b101, bits 4-3 version (= 2), bit 2 FAP section, bit 1 BAP
+    byte 0       bits 7-5 magic 0b101, bits 4-3 version (= 3), bit 2 FAP section, bit 1 BAP
                  section, bit 0 intra (1: absolute values; 0: predictive, differences to the
                  previous frame)
-    intra frame  1 stream id (random per encoder; a new id on an intra frame = a sender restart)
+    intra frame  4 stream id (u32, random per encoder; a new id on an intra frame = a sender
+                   restart, which draws its old id again once in 2**32 restarts)
                  4 sequence number (u32, wraps)
                  4 timestamp [ms] (u32, wraps)
                  ... arithmetic-coded payload
                  4 CRC-32 (zlib.crc32) of every byte before it
     P frame      1 sequence number, low 8 bits (the decoder extends it next to the last one)
                  ... arithmetic-coded payload
-                 1 check byte: the low byte of the CRC-32 of (stream id, full u32 sequence number,
-                   every byte before it), so it also fails for a frame of another stream or one
-                   more than 128 frames from where the decoder is
+                 1 check byte: the low byte of the CRC-32 of (u32 stream id, full u32 sequence
+                   number, every byte before it), so it also fails for a frame of another stream
+                   or one more than 128 frames from where the decoder is
+
+An intra frame's header and CRC are 17 bytes (13 + 4), a P frame's 3 (2 + 1).
 
 The payload (:mod:`retarget.net.arithmetic`: adaptive binary arithmetic coding, contexts reset at
 every intra frame and carried along the chain of predictive frames, which needs that chain
@@ -62,6 +67,7 @@ import numpy.typing as npt
 
 from retarget.fba.tables import BAPS, FAPS, NUM_BAPS, NUM_FAPS
 from retarget.net.arithmetic import BinaryDecoder, BinaryEncoder, CodeError, ContextSet
+from retarget.net.defaults import DEFAULT_INTRA_INTERVAL, DEFAULT_MAX_PACKET_BYTES, DEFAULT_QUANT_SCALE
 from retarget.net.frame import SEQ_MODULO, FbaFrame, MissingReferenceError, PacketError
 
 __all__ = [
@@ -73,15 +79,14 @@ __all__ = [
 ]
 
 MAGIC = 0b101
-VERSION = 2
-INTRA_HEADER = struct.Struct(">BBII")
+VERSION = 3
+INTRA_HEADER = struct.Struct(">BIII")
 INTRA_HEADER_BYTES = INTRA_HEADER.size
 INTRA_CRC_BYTES = 4
 P_HEADER_BYTES = 2
 P_CHECK_BYTES = 1
-DEFAULT_MAX_PACKET_BYTES = 1400
-DEFAULT_INTRA_INTERVAL = 50
-DEFAULT_QUANT_SCALE = 8
+#: Stream ids are u32 [-].
+STREAM_ID_MODULO = 1 << 32
 MAX_QUANT_SCALE = 31
 #: Largest |parameter value| a packet may carry [parameter units].
 MAX_ABS_VALUE = (1 << 31) - 1
@@ -187,7 +192,7 @@ def _runs(mask: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
 
 
 def _p_check(stream_id: int, seq: int, body: bytes | memoryview) -> int:
-    return zlib.crc32(body, zlib.crc32(struct.pack(">BI", stream_id, seq))) & 0xFF
+    return zlib.crc32(body, zlib.crc32(struct.pack(">II", stream_id, seq))) & 0xFF
 
 
 # ---------------------------------------------------------------- encoder
@@ -199,7 +204,7 @@ class FbaEncoder:
     Args:
         intra_interval: an intra frame every this many frames (1 = intra only) [frames].
         quant_scale: multiplier (1-31) of every quant step, the standard's quantiser [-].
-        stream_id: 0-255; default random (a restarted sender gets a new one).
+        stream_id: 0 to 2**32 - 1; default random (a restarted sender gets a new one).
         first_seq: sequence number of the first packet.
         max_packet_bytes: packets above this raise :class:`PacketError` ("oversized").
     """
@@ -217,15 +222,15 @@ class FbaEncoder:
             raise PacketError("bad_field", f"intra_interval must be >= 1 frame, got {intra_interval}")
         if not 1 <= quant_scale <= MAX_QUANT_SCALE:
             raise PacketError("bad_field", f"quant_scale must be 1-{MAX_QUANT_SCALE}, got {quant_scale}")
-        if stream_id is not None and not 0 <= stream_id <= 255:
-            raise PacketError("bad_field", f"stream_id must be 0-255, got {stream_id}")
+        if stream_id is not None and not 0 <= stream_id < STREAM_ID_MODULO:
+            raise PacketError("bad_field", f"stream_id must be 0 to 2**32 - 1, got {stream_id}")
         if max_packet_bytes < INTRA_HEADER_BYTES + INTRA_CRC_BYTES:
             raise PacketError(
                 "bad_field", f"max_packet_bytes must be >= {INTRA_HEADER_BYTES + INTRA_CRC_BYTES}"
             )
         self.intra_interval = intra_interval
         self.quant_scale = quant_scale
-        self.stream_id = secrets.randbelow(256) if stream_id is None else stream_id
+        self.stream_id = secrets.randbelow(STREAM_ID_MODULO) if stream_id is None else stream_id
         self.seq = first_seq % SEQ_MODULO
         self.max_packet_bytes = max_packet_bytes
         self._since_intra = 0
