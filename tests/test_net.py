@@ -10,6 +10,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from net_helpers import FakeClock
 
 from retarget.fba import read_fba
 from retarget.fba.io import FbaAnimation
@@ -22,10 +23,11 @@ from retarget.net.codec import (
     FbaEncoder,
 )
 from retarget.net.frame import FbaFrame, MissingReferenceError, PacketError, frames_from_animations
-from retarget.net.udp import FbaReceiver, FbaSender, StreamError
+from retarget.net.udp import MAX_FORWARD_JUMP, FbaReceiver, FbaSender, StreamError, is_loopback
 
 LOOPBACK = "127.0.0.1"
 POLL_S = 0.05
+WAIT_S = 5.0  # longest wait for datagrams on loopback [s]
 #: Memory growth allowed over a long run of the receiver [bytes].
 MEMORY_BOUND_BYTES = 200_000
 ANGLE_TOL_DEG = 1e-6
@@ -275,8 +277,9 @@ def test_lossy_reordered_duplicated_garbage_stream() -> None:
         if rng.random() < 0.05:
             schedule.append((-1, bytes(rng.randrange(256) for _ in range(rng.randint(0, 60)))))
             n_garbage += 1
+    # the clock stands still: only a full buffer gives up on a gap, however slow this machine is
     with (
-        FbaReceiver(LOOPBACK, 0, buffer_frames=4, max_delay_s=1.0) as receiver,
+        FbaReceiver(LOOPBACK, 0, buffer_frames=4, max_delay_s=1.0, clock=FakeClock()) as receiver,
         socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
     ):
         out: list[FbaFrame] = []
@@ -301,6 +304,114 @@ def test_lossy_reordered_duplicated_garbage_stream() -> None:
     assert 0 < len(out) < len(given)
 
 
+def _deliver(receiver: FbaReceiver, sock: socket.socket, packets: list[bytes]) -> list[FbaFrame]:
+    """Send ``packets`` one at a time, each read by the receiver before the next goes."""
+    out: list[FbaFrame] = []
+    for packet in packets:
+        target = receiver.stats.received + 1
+        sock.sendto(packet, (LOOPBACK, receiver.port))
+        deadline = time.monotonic() + WAIT_S
+        while receiver.stats.received < target and time.monotonic() < deadline:
+            out += receiver.poll(POLL_S)
+        assert receiver.stats.received == target, "a datagram did not arrive on loopback"
+    return out
+
+
+def test_jitter_buffer_holds_a_frame_for_max_delay_then_skips_the_gap() -> None:
+    bap, fap = _synthetic(8)
+    encoder = FbaEncoder(intra_interval=1)  # intra frames only: each decodes without the one before
+    packets = [encoder.encode(f) for f in frames_from_animations(bap, fap)]
+    clock = FakeClock()
+    with (
+        FbaReceiver(LOOPBACK, 0, max_delay_s=0.25, clock=clock) as receiver,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
+    ):
+        assert [f.seq for f in _deliver(receiver, sock, [packets[0], packets[1], packets[3]])] == [0, 1]
+        assert receiver.buffered() == 1  # frame 3 waits for frame 2
+        clock.now += 0.125
+        assert receiver.poll(0.0) == [] and receiver.stats.lost == 0
+        clock.now += 0.125  # frame 3 has waited max_delay_s
+        assert [f.seq for f in receiver.poll(0.0)] == [3]
+        assert receiver.stats.lost == 1 and receiver.buffered() == 0
+        assert _deliver(receiver, sock, [packets[2]]) == [] and receiver.stats.dropped["late"] == 1
+        # frames 4-7 as 5, 4, 7, 6: each pair leaves in order as soon as it is complete
+        out = _deliver(receiver, sock, [packets[5], packets[4], packets[7], packets[6]])
+    assert [f.seq for f in out] == [4, 5, 6, 7]
+    assert receiver.stats.reordered == 3 and receiver.stats.lost == 1  # frames 2 (late), 4 and 6
+    assert receiver.stats.dropped_total == 1
+
+
+@pytest.mark.timing
+def test_jitter_buffer_waits_in_real_time() -> None:
+    bap, fap = _synthetic(3)
+    encoder = FbaEncoder()
+    packets = [encoder.encode(f) for f in frames_from_animations(bap, fap)]
+    with (
+        FbaReceiver(LOOPBACK, 0, max_delay_s=0.1) as receiver,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
+    ):
+        _deliver(receiver, sock, [packets[0], packets[2]])
+        start = time.monotonic()
+        while receiver.buffered() and time.monotonic() - start < 10.0:
+            receiver.poll(0.01)
+        waited_s = time.monotonic() - start
+    assert receiver.buffered() == 0 and receiver.stats.lost == 1
+    assert waited_s < 3.0  # released after about max_delay_s (0.1 s), whatever the load
+
+
+def test_one_forged_far_ahead_packet_costs_no_frame() -> None:
+    """An intra frame with a valid CRC 2**30 ahead (forged, or a stray of a stale sender) once read
+    ``lost`` 1,073,741,813 and dropped the next 39 real frames: now it is held, and dropped."""
+    bap, fap = _synthetic(100)
+    given = list(frames_from_animations(bap, fap))
+    encoder = FbaEncoder(intra_interval=50, stream_id=77)
+    real = [encoder.encode(f) for f in given]
+    forged = FbaEncoder(stream_id=77, first_seq=40 + (1 << 30)).encode(given[0])
+    with (
+        FbaReceiver(LOOPBACK, 0, clock=FakeClock()) as receiver,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
+    ):
+        out = _deliver(receiver, sock, real[:40] + [forged] + real[40:]) + receiver.flush()
+    stats = receiver.stats
+    assert [f.seq for f in out] == list(range(100))
+    assert stats.lost == 0 and stats.jumps == 0 and stats.restarts == 0
+    assert stats.dropped["out_of_window"] == 1 and stats.dropped_total == 1
+
+
+def test_a_jump_within_the_window_is_followed_at_once_and_counted_lost() -> None:
+    bap, fap = _synthetic(160)
+    encoder = FbaEncoder(intra_interval=10)
+    packets = [encoder.encode(f) for f in frames_from_animations(bap, fap)]
+    with (
+        FbaReceiver(LOOPBACK, 0, clock=FakeClock()) as receiver,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
+    ):
+        out = _deliver(receiver, sock, packets[:30] + packets[130:]) + receiver.flush()  # 100 lost
+    assert [f.seq for f in out] == [*range(30), *range(130, 160)]
+    assert receiver.stats.lost == 100 and receiver.stats.jumps == 0 and receiver.stats.dropped_total == 0
+
+
+def test_a_stream_that_jumped_beyond_the_window_is_followed_from_its_second_intra_frame() -> None:
+    """A sender that kept counting through an outage longer than MAX_FORWARD_JUMP frames."""
+    bap, fap = _synthetic(60)
+    given = list(frames_from_animations(bap, fap))
+    encoder = FbaEncoder(intra_interval=10, stream_id=9)
+    before = [encoder.encode(f) for f in given[:30]]
+    encoder.seq += 5000  # frames 30-5029 never reach the receiver
+    after = [encoder.encode(f) for f in given[30:]]  # intra frames at 5030, 5040, ...
+    with (
+        FbaReceiver(LOOPBACK, 0, clock=FakeClock()) as receiver,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
+    ):
+        out = _deliver(receiver, sock, before + after) + receiver.flush()
+    stats = receiver.stats
+    assert 5000 > MAX_FORWARD_JUMP
+    assert [f.seq for f in out] == [*range(30), *range(5040, 5060)]
+    assert stats.jumps == 1 and stats.lost == 5040 - 30
+    assert stats.dropped["out_of_window"] == 1  # 5030, held until 5040 confirmed it
+    assert stats.dropped["bad_crc"] == 9  # 5031-5039: their 8-bit numbers do not fit near frame 29
+
+
 def test_sender_restart_is_followed() -> None:
     bap, fap = _synthetic(40)
     given = list(frames_from_animations(bap, fap))
@@ -319,11 +430,88 @@ def test_sender_restart_is_followed() -> None:
         _assert_close(o, g)
 
 
+@pytest.mark.parametrize(
+    "stream_ids",
+    [(0x0107, 0x0207), tuple(FbaEncoder().stream_id for _ in range(10))],
+    ids=["same_low_byte", "ten_random"],
+)
+def test_restarted_sender_loses_no_frame_after_its_first_intra_frame(stream_ids: tuple[int, ...]) -> None:
+    """Each restart starts again at frame 0, 300 frames behind the receiver. With the 8-bit stream id
+    of format 2, ids sharing their low byte (1 restart in 256) had every new frame dropped as stale."""
+    bap, fap = _synthetic(300)
+    given = list(frames_from_animations(bap, fap))
+    with (
+        FbaReceiver(LOOPBACK, 0, clock=FakeClock()) as receiver,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
+    ):
+        first = FbaEncoder(stream_id=stream_ids[0], intra_interval=50)
+        out = _deliver(receiver, sock, [first.encode(f) for f in given])
+        for stream_id in stream_ids[1:]:
+            restarted = FbaEncoder(stream_id=stream_id, intra_interval=50)
+            out += _deliver(receiver, sock, [restarted.encode(f) for f in given[:30]])
+        out += receiver.flush()
+    assert receiver.stats.restarts == len(stream_ids) - 1
+    assert receiver.stats.lost == 0 and receiver.stats.dropped_total == 0
+    assert [(f.stream_id, f.seq) for f in out] == [(stream_ids[0], k) for k in range(300)] + [
+        (sid, k) for sid in stream_ids[1:] for k in range(30)
+    ]
+
+
+def test_restart_with_the_same_fixed_stream_id_is_followed_from_its_second_intra_frame() -> None:
+    bap, fap = _synthetic(30)
+    given = list(frames_from_animations(bap, fap))
+    old_encoder = FbaEncoder(stream_id=5, first_seq=5000)
+    old = [old_encoder.encode(f) for f in given[:20]]
+    new_encoder = FbaEncoder(stream_id=5, intra_interval=10)  # back at frame 0, 5020 behind
+    new = [new_encoder.encode(f) for f in given]
+    with (
+        FbaReceiver(LOOPBACK, 0, clock=FakeClock()) as receiver,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
+    ):
+        out = _deliver(receiver, sock, old + new) + receiver.flush()
+    assert [f.seq for f in out] == [*range(5000, 5020), *range(10, 30)]
+    assert receiver.stats.restarts == 1 and receiver.stats.lost == 0
+    assert receiver.stats.dropped["out_of_window"] == 1
+
+
+def test_loopback_is_127_0_0_0_slash_8_and_ipv6_loopback() -> None:
+    for host in ("127.0.0.1", "127.0.0.2", "127.255.255.254", "localhost", "LOCALHOST", "::1", "[::1]"):
+        assert is_loopback(host), host
+    assert is_loopback("::ffff:127.0.0.3")  # IPv4-mapped
+    for host in ("0.0.0.0", "128.0.0.1", "10.0.0.1", "::", "::2", "example.com", "localhost.example", ""):
+        assert not is_loopback(host), host
+
+
+def _ipv6_loopback() -> bool:
+    try:
+        with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as probe:
+            probe.bind(("::1", 0))
+    except OSError:
+        return False
+    return True
+
+
+@pytest.mark.parametrize("host", ["127.0.0.2", "localhost", "::1", "[::1]"])
+def test_sender_and_receiver_on_any_loopback_address(host: str) -> None:
+    if "::1" in host and not _ipv6_loopback():
+        pytest.skip("no IPv6 loopback here")
+    bap, fap = _synthetic(5)
+    given = list(frames_from_animations(bap, fap))
+    with FbaReceiver(host, 0) as receiver, FbaSender(host, receiver.port) as sender:
+        for frame in given:
+            sender.send(frame)
+        out = _drain(receiver, len(given))
+    assert [f.seq for f in out] == list(range(5)) and receiver.stats.lost == 0
+
+
+def test_sender_to_an_unknown_host_is_a_clear_error() -> None:
+    with pytest.raises(StreamError, match="cannot send to no-such-host.invalid:9000"):
+        FbaSender("no-such-host.invalid", 9000)
+
+
 def test_memory_bounded_over_long_run() -> None:
     bap, fap = _synthetic(50)
     frames = list(frames_from_animations(bap, fap))
-    encoder = FbaEncoder(intra_interval=10)
-    packets = [encoder.encode(frames[k % 50]) for k in range(200)]
     rng = random.Random(3)
     with (
         FbaReceiver(LOOPBACK, 0, buffer_frames=8, max_delay_s=0.0) as receiver,
@@ -352,7 +540,6 @@ def test_memory_bounded_over_long_run() -> None:
         assert len(receiver._slots) == 8
         assert receiver.stats.received > 7_000 and receiver.stats.decoded > decoded_before
         assert growth < MEMORY_BOUND_BYTES
-    del packets
 
 
 def test_poll_never_raises_on_bad_datagrams() -> None:
