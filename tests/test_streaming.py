@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
 import threading
@@ -11,10 +12,11 @@ import time
 import numpy as np
 import pytest
 
+from retarget import cli
 from retarget.avatar import load_avatar
 from retarget.exceptions import RetargetError
 from retarget.fba import read_bap
-from retarget.net import FbaReceiver
+from retarget.net import FbaDecoder, FbaReceiver
 from retarget.net.codec import BAP_QUANT_STEP
 from retarget.run import run
 from retarget.streaming import FrameStreamer, parse_address, receive
@@ -81,29 +83,40 @@ def test_addresses_are_checked():
         parse_address("localhost")
 
 
-def test_receive_refuses_a_remote_bind_without_the_flag(tmp_path):
-    env = {**os.environ, "MUJOCO_GL": "egl"}
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "retarget",
-            "receive",
-            "--listen",
-            "0.0.0.0:0",
-            "--duration",
-            "0.1",
-            "--out",
-            str(tmp_path),
-        ],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=60,
-        check=False,
+def test_receive_refuses_a_remote_bind_without_the_flag(tmp_path, capsys):
+    assert cli.main(["receive", "--listen", "0.0.0.0:0", "--duration", "0.1", "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("retarget: error: refusing to listen on '0.0.0.0': only loopback")
+    assert "Traceback" not in "".join(err)
+
+
+@pytest.mark.parametrize("listen", ["127.0.0.2:0", "[::1]:0", "localhost:0"])
+def test_receive_listens_on_any_loopback_address(tmp_path, capsys, listen):
+    if "::1" in listen and not socket.has_ipv6:
+        pytest.skip("no IPv6 here")
+    code = cli.main(
+        ["receive", "--listen", listen, "--duration", "0.2", "--no-render", "--out", str(tmp_path)]
     )
-    assert result.returncode != 0 and "Traceback" not in result.stderr
-    assert "allow" in result.stderr.splitlines()[-1].lower()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and err[-1].startswith("retarget: error: no FBA frames arrived from "), err
+
+
+def test_send_refuses_a_malformed_allowed_origin_in_one_line(tmp_path, capsys):
+    args = ["send", str(tmp_path / "clip.mp4"), "--ws", "127.0.0.1:0", "--ws-allow-origin", "evil.example"]
+    assert cli.main([*args, "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'evil.example' is not a browser origin" in err[0], err
+
+
+def test_streamer_hands_its_allowed_origins_to_the_broadcaster():
+    streamer = FrameStreamer(
+        load_avatar(), None, None, ws_listen=("127.0.0.1", 0), ws_allowed_origins=["http://10.1.2.3:8000"]
+    )
+    try:
+        assert streamer.websocket is not None
+        assert streamer.websocket.allowed_origins == {"http://10.1.2.3:8000"}
+    finally:
+        streamer.close()
 
 
 def test_websocket_stream_reaches_a_client_joining_before_the_first_frame(tmp_path, shared_data):
@@ -199,37 +212,49 @@ def test_websocket_client_joining_mid_stream_decodes_from_its_first_frame(tmp_pa
 
 
 def test_send_cli_with_a_file_waits_for_its_websocket_client(tmp_path, shared_data):
+    """``retarget send FILE --ws`` waits for its first client; ``--ws-allow-origin`` lets that page in."""
     import socket
     import time
 
-    from retarget.net import StreamError
+    from websockets.exceptions import ConnectionClosedOK, InvalidStatus
+    from websockets.sync.client import connect
 
     with socket.socket() as probe:  # a free port
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
     env = {**os.environ, "MUJOCO_GL": "egl"}
     video = str(shared_data / "video/head_nodding.mp4")
+    page = "http://viewer.example:8000"
     args = ["send", video, "--ws", f"127.0.0.1:{port}", "--no-render", "--max-frames", "40"]
     sender = subprocess.Popen(
-        [sys.executable, "-m", "retarget", *args, "--out", str(tmp_path / "sent")],
+        [sys.executable, "-m", "retarget", *args, "--ws-allow-origin", page, "--out", str(tmp_path / "sent")],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
+    url = f"ws://127.0.0.1:{port}/fba"
+    packets: list[bytes] = []
     try:
         deadline = time.monotonic() + 60
         while True:
             try:
-                result = receive(f"ws://127.0.0.1:{port}/fba", tmp_path / "received", render=False)
+                with pytest.raises(InvalidStatus, match="403"):  # another web page: refused
+                    connect(url, origin="http://other.example:8000", proxy=None, open_timeout=5).close()
                 break
-            except StreamError:
+            except OSError:  # not listening yet
                 if time.monotonic() > deadline or sender.poll() is not None:
                     raise
                 time.sleep(0.2)
+        with connect(url, origin=page, proxy=None, open_timeout=5) as client:
+            with pytest.raises(ConnectionClosedOK):
+                while True:
+                    packets.append(client.recv(timeout=30))
         out, err = sender.communicate(timeout=60)
     finally:
         sender.kill()
     assert sender.returncode == 0, err
-    assert result.frames == 40 and result.stats.dropped_total == 0
+    assert len(packets) == 40 and packets[0][0] & 1  # an intra frame first
+    decoder = FbaDecoder()
+    assert [decoder.decode(p).seq for p in packets] == list(range(40))
     assert "waiting up to" in err and "sent 40 frames" in out

@@ -1,89 +1,45 @@
-"""The WebSocket transport against the independent ``websockets`` library, itself, and raw sockets.
+"""The WebSocket transport: our broadcaster against the ``websockets`` client and raw sockets, our
+receiver against a ``websockets`` server, and the project's own rules (queueing, slow clients,
+origins, limits, stats).
 
-Every socket is on 127.0.0.1 with port 0 and every wait has a timeout. The broadcaster is not
-thread-safe, so where a blocking client runs in the test thread one :class:`_Pumper` thread owns it.
+Every socket is on loopback with port 0 and every wait has a timeout. The broadcaster is not
+thread-safe, so where a blocking client runs in the test thread one :class:`Pumper` thread owns it.
+The RFC 6455 framing itself is the ``websockets`` package's and is not re-tested here.
 """
 
 from __future__ import annotations
 
 import base64
 import contextlib
-import hashlib
 import os
 import random
 import socket
 import struct
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
+from net_helpers import WAIT_S, FakeClock, pumped
+from websockets.exceptions import ConnectionClosed, InvalidStatus
+from websockets.sync.client import connect
+from websockets.sync.server import ServerConnection, serve
 
 from retarget.fba import read_fba
 from retarget.net.codec import FbaDecoder, FbaEncoder
 from retarget.net.frame import frames_from_animations
+from retarget.net.origins import check_origins, origin_allowed
 from retarget.net.udp import StreamError
-from retarget.net.websocket import (
-    MAX_HANDSHAKE_BYTES,
-    StreamClosedError,
-    WebSocketBroadcaster,
-    WebSocketReceiver,
-)
+from retarget.net.websocket import MAX_HANDSHAKE_BYTES, WebSocketBroadcaster
+from retarget.net.websocket_receiver import StreamClosedError, WebSocketReceiver
 
-websockets = pytest.importorskip("websockets", reason="the websockets library is a test extra")
-from websockets.exceptions import ConnectionClosed  # noqa: E402
-from websockets.sync.client import connect  # noqa: E402
-from websockets.sync.server import ServerConnection, serve  # noqa: E402
-
-WAIT_S = 2.0  # longest wait for any one network event [s]
-SEND_BUDGET_S = 0.05  # longest a send() may take with a stalled client [s]
-GUID = "258EAFA5-E914-47DA-95CA-C5AB0DC85B11"
+#: Generous limit on one send() with a stalled client, for the real-time check only [s].
+SEND_BUDGET_S = 0.5
 
 
 # ---------------------------------------------------------------- helpers
-
-
-class _Pumper(threading.Thread):
-    """Owns a broadcaster: pumps it, and once ``wait_clients`` are open sends ``packets`` once."""
-
-    def __init__(
-        self, bc: WebSocketBroadcaster, packets: Sequence[bytes] = (), wait_clients: int = 1
-    ) -> None:
-        super().__init__(daemon=True)
-        self.bc, self.packets, self.wait_clients = bc, list(packets), wait_clients
-        self.stop = threading.Event()
-        self.sent_to: list[int] = []
-        self.error: BaseException | None = None
-
-    def run(self) -> None:
-        try:
-            while not self.stop.is_set():
-                self.bc.pump(0.005)
-                if self.packets and not self.sent_to and self.bc.clients >= self.wait_clients:
-                    self.sent_to = [self.bc.send(p) for p in self.packets]
-        except BaseException as err:  # reported by finish()
-            self.error = err
-
-    def finish(self) -> None:
-        self.stop.set()
-        self.join(WAIT_S)
-        assert not self.is_alive(), "pump thread did not stop"
-        if self.error is not None:
-            raise self.error
-
-
-@contextlib.contextmanager
-def _pumped(
-    bc: WebSocketBroadcaster, packets: Sequence[bytes] = (), wait_clients: int = 1
-) -> Iterator[_Pumper]:
-    pumper = _Pumper(bc, packets, wait_clients)
-    pumper.start()
-    try:
-        yield pumper
-    finally:
-        pumper.finish()
 
 
 @contextlib.contextmanager
@@ -97,6 +53,10 @@ def _ws_server(handler: Callable[[ServerConnection], None]) -> Iterator[str]:
     finally:
         server.shutdown()
         thread.join(WAIT_S)
+
+
+def _connect(url: str, **kwargs: object):  # noqa: ANN202 - a websockets ClientConnection
+    return connect(url, open_timeout=WAIT_S, close_timeout=WAIT_S, ping_interval=None, proxy=None, **kwargs)
 
 
 def _pump_read(bc: WebSocketBroadcaster, sock: socket.socket, *, until: bytes | None) -> tuple[bytes, bool]:
@@ -114,6 +74,8 @@ def _pump_read(bc: WebSocketBroadcaster, sock: socket.socket, *, until: bytes | 
             chunk = sock.recv(65536)
         except BlockingIOError:
             continue
+        except ConnectionResetError:
+            return bytes(data), True
         if not chunk:
             return bytes(data), True
         data += chunk
@@ -122,35 +84,29 @@ def _pump_read(bc: WebSocketBroadcaster, sock: socket.socket, *, until: bytes | 
     raise AssertionError(f"timed out waiting for {until!r}; got {bytes(data)[:200]!r}")
 
 
-def _request(path: str = "/fba", *, key: str | None = None, version: str = "13", extra: str = "") -> bytes:
-    key = base64.b64encode(os.urandom(16)).decode() if key is None else key
+def _request(path: str = "/fba", *, extra: str = "") -> bytes:
+    key = base64.b64encode(os.urandom(16)).decode()
     lines = [f"GET {path} HTTP/1.1", "Host: 127.0.0.1", "Upgrade: websocket", "Connection: Upgrade"]
-    if key:
-        lines.append(f"Sec-WebSocket-Key: {key}")
-    lines.append(f"Sec-WebSocket-Version: {version}")
+    lines += [f"Sec-WebSocket-Key: {key}", "Sec-WebSocket-Version: 13"]
     return ("\r\n".join(lines) + "\r\n" + extra + "\r\n").encode()
 
 
-def _raw_client(bc: WebSocketBroadcaster, *, rcvbuf: int | None = None) -> tuple[socket.socket, bytes]:
-    """A raw socket that completed a handshake; returns it and the bytes after the response."""
+def _raw_client(bc: WebSocketBroadcaster, *, rcvbuf: int | None = None) -> socket.socket:
+    """A raw socket that completed a handshake (and read exactly the response)."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     if rcvbuf is not None:
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
     sock.settimeout(WAIT_S)
     sock.connect(bc.address)
-    key = base64.b64encode(os.urandom(16)).decode()
-    sock.sendall(_request(key=key))
+    sock.sendall(_request())
     data, eof = _pump_read(bc, sock, until=b"\r\n\r\n")
     head, _, rest = data.partition(b"\r\n\r\n")
-    accept = base64.b64encode(hashlib.sha1((key + GUID).encode()).digest()).decode()
-    assert head.startswith(b"HTTP/1.1 101 "), head
-    assert f"Sec-WebSocket-Accept: {accept}".encode() in head.split(b"\r\n")
-    assert not eof
-    return sock, rest
+    assert head.startswith(b"HTTP/1.1 101 ") and not eof and rest == b"", data
+    return sock
 
 
 def _masked(opcode: int, payload: bytes, *, fin: bool = True) -> bytes:
-    """A client frame built here, independently of the module under test."""
+    """A client frame built here, independently of the code under test."""
     key = os.urandom(4)
     body = bytes(b ^ key[i % 4] for i, b in enumerate(payload))
     n = len(payload)
@@ -169,7 +125,7 @@ def bc() -> Iterator[WebSocketBroadcaster]:
         yield broadcaster
 
 
-# ---------------------------------------------------------------- our server, their client
+# ---------------------------------------------------------------- our server, the websockets client
 
 
 def test_broadcast_to_two_websockets_clients_arrives_identical_and_in_order() -> None:
@@ -178,11 +134,8 @@ def test_broadcast_to_two_websockets_clients_arrives_identical_and_in_order() ->
     packets = [rng.randbytes(n) for n in sizes]
     bc = WebSocketBroadcaster(max_message_bytes=70_000, max_queue=len(packets) + 4)
     try:
-        with _pumped(bc, packets, wait_clients=2) as pumper:
-            with (
-                connect(bc.url, open_timeout=WAIT_S, close_timeout=WAIT_S, ping_interval=None) as c1,
-                connect(bc.url, open_timeout=WAIT_S, close_timeout=WAIT_S, ping_interval=None) as c2,
-            ):
+        with pumped(bc, packets, wait_clients=2) as pumper:
+            with _connect(bc.url) as c1, _connect(bc.url) as c2:
                 got1 = [c1.recv(timeout=WAIT_S) for _ in packets]
                 got2 = [c2.recv(timeout=WAIT_S) for _ in packets]
                 assert c1.ping(b"still there?").wait(WAIT_S), "no pong for the client's ping"
@@ -203,8 +156,8 @@ def test_broadcast_to_two_websockets_clients_arrives_identical_and_in_order() ->
 
 
 def test_client_close_is_answered_and_the_client_leaves(bc: WebSocketBroadcaster) -> None:
-    with _pumped(bc):
-        with connect(bc.url, open_timeout=WAIT_S, close_timeout=WAIT_S, ping_interval=None) as client:
+    with pumped(bc):
+        with _connect(bc.url) as client:
             client.close()
             assert client.close_code == 1000  # our server echoed the close code
         deadline = time.monotonic() + WAIT_S
@@ -213,27 +166,131 @@ def test_client_close_is_answered_and_the_client_leaves(bc: WebSocketBroadcaster
     assert bc.clients == 0 and bc.stats.opened == 1
 
 
-# ---------------------------------------------------------------- their server, our client
+def test_page_at_root_points_at_the_stream_and_is_counted(bc: WebSocketBroadcaster) -> None:
+    with socket.create_connection(bc.address, timeout=WAIT_S) as sock:
+        sock.sendall(b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+        data, eof = _pump_read(bc, sock, until=None)
+    head, _, body = data.partition(b"\r\n\r\n")
+    assert eof and head.startswith(b"HTTP/1.1 200 OK\r\n")
+    assert b"Content-Type: text/html; charset=utf-8" in head.split(b"\r\n")
+    assert b'`ws://${location.host}` + "/fba"' in body and b"new WebSocket(url)" in body
+    assert bc.stats.pages == 1 and bc.stats.opened == 0 and bc.stats.rejected_total == 0
+    assert bc.page_url == f"http://127.0.0.1:{bc.address[1]}/"
 
 
-def test_receiver_against_websockets_server_fragments_and_ping() -> None:
+# ---------------------------------------------------------------- origins
+
+
+def test_origin_policy_lets_in_loopback_pages_and_its_own_and_refuses_the_rest() -> None:
+    own = ("192.168.1.20", 9001)
+    for origin in (
+        None,  # not a browser
+        "http://localhost",
+        "http://localhost:3000",
+        "http://127.0.0.1:8000",
+        "http://127.0.0.2",
+        "https://127.255.0.9:443",
+        "http://[::1]:8080",
+        "http://192.168.1.20:9001",  # the page the broadcaster serves at /
+    ):
+        assert origin_allowed(origin, own), origin
+    assert origin_allowed("http://192.168.1.20:9001", ("::ffff:192.168.1.20", 9001))  # dual-stack socket
+    assert origin_allowed("http://[fe80::7]:9001", ("fe80::7%eth0", 9001))  # link-local, with its scope
+    for origin in (
+        "http://192.168.1.20:9002",  # same host, another server
+        "https://192.168.1.20:9001",  # not what the broadcaster serves
+        "http://evil.example",
+        "http://localhost.evil.example",
+        "http://128.0.0.1",
+        "null",  # file:// pages and sandboxed frames of any site
+        "",
+        "http://127.0.0.1:8000/path",
+        "ws://127.0.0.1:9001",
+    ):
+        assert not origin_allowed(origin, own), origin
+    assert origin_allowed("http://evil.example", own, {"*"})
+    assert origin_allowed("null", own, {"null"})
+    assert origin_allowed("http://EVIL.example:80", own, {"http://evil.example"})  # normalised
+    assert not origin_allowed("http://evil.example:81", own, {"http://evil.example"})
+
+
+def test_bad_allowed_origin_is_refused_with_the_forms_that_work() -> None:
+    assert check_origins(["*", "null", "http://10.0.0.2:8000"]) == {"*", "null", "http://10.0.0.2:8000"}
+    for bad in ("10.0.0.2:8000", "http://host/page.html", "http://"):
+        with pytest.raises(StreamError, match=r"not a browser origin: give scheme://host\[:port\]"):
+            WebSocketBroadcaster(allowed_origins=[bad])
+
+
+@pytest.mark.parametrize(
+    ("allowed", "origin", "opened"),
+    [
+        ((), "http://localhost:5173", True),
+        ((), "http://127.0.0.2:8000", True),
+        ((), None, True),
+        ((), "http://evil.example", False),
+        (("http://evil.example",), "http://evil.example", True),
+        (("*",), "http://evil.example", True),
+    ],
+    ids=["localhost", "loopback_127_0_0_2", "no_origin", "foreign", "foreign_allowed", "any"],
+)
+def test_websockets_client_with_an_origin_is_let_in_or_refused_with_403(
+    allowed: tuple[str, ...], origin: str | None, opened: bool
+) -> None:
+    with WebSocketBroadcaster(allowed_origins=allowed) as bc, pumped(bc, [b"hello"]):
+        if opened:
+            with _connect(bc.url, origin=origin) as client:
+                assert client.recv(timeout=WAIT_S) == b"hello"
+        else:
+            with pytest.raises(InvalidStatus) as info:
+                _connect(bc.url, origin=origin)
+            assert info.value.response.status_code == 403
+            assert b"--ws-allow-origin" in info.value.response.body
+    assert bc.stats.opened == int(opened)
+    assert bc.stats.rejected["forbidden_origin"] == int(not opened)
+
+
+def _non_loopback_address() -> str | None:
+    """An address of this machine outside loopback (the route out), or None without one."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.connect(("192.0.2.1", 9))  # TEST-NET-1: nothing is sent, a route is looked up
+        except OSError:
+            return None
+        address = probe.getsockname()[0]
+    return None if address.startswith("127.") or address == "0.0.0.0" else address
+
+
+def test_remote_broadcaster_lets_in_the_page_it_serves_and_no_other_page() -> None:
+    address = _non_loopback_address()
+    if address is None:
+        pytest.skip("no non-loopback IPv4 address on this machine")
+    with WebSocketBroadcaster("0.0.0.0", allow_remote=True) as bc, pumped(bc, [b"hi"]):
+        port = bc.address[1]
+        url = f"ws://{address}:{port}/fba"
+        with _connect(url, origin=f"http://{address}:{port}") as client:  # the page at http://ADDRESS:PORT/
+            assert client.recv(timeout=WAIT_S) == b"hi"
+        for foreign in (f"http://{address}:{port + 1}", "http://rebound.example:" + str(port)):
+            with pytest.raises(InvalidStatus, match="403"):
+                _connect(url, origin=foreign)
+    assert bc.stats.opened == 1 and bc.stats.rejected["forbidden_origin"] == 2
+
+
+# ---------------------------------------------------------------- their server, our receiver
+
+
+def test_receiver_against_websockets_server_joins_fragments_and_reports_the_close() -> None:
     def handler(ws: ServerConnection) -> None:
         ws.send(b"\x00first")
         ws.send([b"frag-1,", b"frag-2,", b"frag-3"])  # one message in three frames
-        pong = ws.ping(b"ping payload")
-        ws.send(b"pong ok" if pong.wait(WAIT_S) else b"no pong")
         ws.close(1000, "done")
 
     with _ws_server(handler) as url, WebSocketReceiver(url, timeout_s=WAIT_S) as rx:
         assert rx.recv() == b"\x00first"
         assert rx.recv() == b"frag-1,frag-2,frag-3"
-        assert rx.stats.frames >= 4 and rx.stats.messages == 2  # 1 + at least 3 (websockets may end
-        # a fragmented message with an empty final frame)
-        assert rx.recv() == b"pong ok"
-        assert rx.stats.pings == 1
-        with pytest.raises(StreamClosedError, match="close code 1000, normal closure: 'done'") as info:
+        assert rx.stats.messages == 2 and rx.stats.bytes == 6 + 20
+        with pytest.raises(StreamClosedError, match="close code 1000, OK: 'done'") as info:
             rx.recv()
-        assert info.value.code == 1000
+        assert info.value.code == 1000 and info.value.normal
         with pytest.raises(StreamError, match="is closed"):
             rx.recv()
 
@@ -251,25 +308,37 @@ def test_receiver_refuses_a_bad_message_and_closes_with_its_code(
     message: bytes | list[bytes] | str, code: int, oversized: int
 ) -> None:
     codes: list[int | None] = []
+    done = threading.Event()
 
     def handler(ws: ServerConnection) -> None:
-        ws.send(message)
         try:
+            ws.send(message)  # the client may close while a fragmented message is still going out
             ws.recv(timeout=WAIT_S)
         except ConnectionClosed as exc:
             codes.append(exc.rcvd.code if exc.rcvd else None)
+        finally:
+            done.set()
 
     with _ws_server(handler) as url, WebSocketReceiver(url, timeout_s=WAIT_S, max_message_bytes=1400) as rx:
         with pytest.raises(StreamError, match=f"closed with code {code}"):
             rx.recv()
         assert rx.stats.oversized == oversized and rx.stats.messages == 0
-        deadline = time.monotonic() + WAIT_S
-        while not codes and time.monotonic() < deadline:
-            time.sleep(0.005)
+        assert done.wait(WAIT_S)
     assert codes == [code]
 
 
-# ---------------------------------------------------------------- our server, our client, real data
+def test_server_hanging_up_without_close_frame_is_a_clear_error() -> None:
+    def handler(ws: ServerConnection) -> None:
+        ws.send(b"hi")
+        ws.socket.shutdown(socket.SHUT_RDWR)  # no close frame
+
+    with _ws_server(handler) as url, WebSocketReceiver(url, timeout_s=WAIT_S) as rx:
+        assert rx.recv() == b"hi"
+        with pytest.raises(StreamError, match="closed the connection without a close frame"):
+            rx.recv()
+
+
+# ---------------------------------------------------------------- our server, our receiver, real data
 
 
 def test_real_fba_stream_over_websocket_decodes_like_a_direct_decode(shared_data: Path) -> None:
@@ -279,7 +348,7 @@ def test_real_fba_stream_over_websocket_decodes_like_a_direct_decode(shared_data
     direct = FbaDecoder()
     expected = [direct.decode(p) for p in packets]
 
-    with WebSocketBroadcaster(max_queue=len(packets) + 4) as bc, _pumped(bc, packets) as pumper:
+    with WebSocketBroadcaster(max_queue=len(packets) + 4) as bc, pumped(bc, packets) as pumper:
         with WebSocketReceiver(bc.url, timeout_s=WAIT_S) as rx:
             received = [rx.recv() for _ in packets]
             assert rx.recv(0.05) is None  # nothing more was sent
@@ -297,103 +366,83 @@ def test_real_fba_stream_over_websocket_decodes_like_a_direct_decode(shared_data
 
 
 def test_receiver_refused_by_our_server_with_wrong_path(bc: WebSocketBroadcaster) -> None:
-    with _pumped(bc), pytest.raises(StreamError, match="refused the WebSocket handshake: 'HTTP/1.1 404"):
+    with pumped(bc), pytest.raises(StreamError, match="refused the WebSocket handshake: HTTP 404 Not Found"):
         WebSocketReceiver(bc.url.replace("/fba", "/nope"), timeout_s=WAIT_S)
     assert bc.stats.rejected["not_found"] == 1
 
 
-# ---------------------------------------------------------------- handshakes and frames over raw sockets
+# ---------------------------------------------------------------- refusals over raw sockets
 
 
 @pytest.mark.parametrize(
     ("request_bytes", "status", "reason"),
     [
-        (b"\x16\x03\x01\x02\x00garbage, maybe TLS\r\n\r\n", b"400", "bad_request"),
+        (b"\x16\x03\x01\x02\x00garbage, maybe TLS\r\n\r\n", None, "bad_request"),  # hung up, no reply
         (_request("/nope"), b"404", "not_found"),
-        (_request(key=""), b"400", "bad_request"),
-        (_request(key="dG9vIHNob3J0"), b"400", "bad_request"),  # not 16 bytes
-        (_request(version="8"), b"426", "bad_version"),
-        (b"GET /fba HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n", b"400", "bad_request"),  # no upgrade
-        (_request().replace(b"Host: 127.0.0.1\r\n", b""), b"400", "bad_request"),  # no Host
+        (b"GET /fba HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n", b"426", "bad_request"),  # not an upgrade
         (_request(extra="Origin: https://evil.example\r\n"), b"403", "forbidden_origin"),
         (b"GET /fba HTTP/1.1\r\nHost: x\r\nX-Pad: " + b"a" * MAX_HANDSHAKE_BYTES, b"431", "too_large"),
     ],
-    ids=[
-        "garbage",
-        "wrong_path",
-        "missing_key",
-        "short_key",
-        "version_8",
-        "no_upgrade",
-        "no_host",
-        "origin",
-        "oversized",
-    ],
+    ids=["garbage", "wrong_path", "no_upgrade", "origin", "oversized"],
 )
 def test_bad_handshake_is_answered_counted_and_the_server_keeps_serving(
-    request_bytes: bytes, status: bytes, reason: str
+    request_bytes: bytes, status: bytes | None, reason: str
 ) -> None:
-    with WebSocketBroadcaster(allowed_origins=("http://localhost:8000",)) as bc:
+    with WebSocketBroadcaster() as bc:
         with socket.create_connection(bc.address, timeout=WAIT_S) as bad:
             bad.sendall(request_bytes)
             data, eof = _pump_read(bc, bad, until=None)
-        assert eof and data.startswith(b"HTTP/1.1 " + status + b" "), data[:80]
-        if status == b"426":
-            assert b"\r\nSec-WebSocket-Version: 13\r\n" in data
+        assert eof
+        if status is None:
+            assert data == b""
+        else:
+            assert data.startswith(b"HTTP/1.1 " + status + b" "), data[:80]
         assert bc.stats.rejected[reason] == 1 and bc.stats.rejected_total == 1
         assert bc.clients == 0 and bc.stats.opened == 0
-        good, rest = _raw_client(bc)
-        with good:
+        with _raw_client(bc) as good:
             assert bc.clients == 1
             assert bc.send(b"hello") == 1
             frame, _ = _pump_read(bc, good, until=b"hello")
-            assert rest + frame == b"\x82\x05hello"
-
-
-def test_allowed_origin_and_no_origin_are_let_in() -> None:
-    with WebSocketBroadcaster(allowed_origins=("http://localhost:8000",)) as bc:
-        with socket.create_connection(bc.address, timeout=WAIT_S) as sock:
-            sock.sendall(_request(extra="Origin: http://localhost:8000\r\n"))
-            data, _ = _pump_read(bc, sock, until=b"\r\n\r\n")
-            assert data.startswith(b"HTTP/1.1 101 ")
-        sock2, _ = _raw_client(bc)  # no Origin header
-        sock2.close()
-    assert bc.stats.opened == 2 and bc.stats.rejected_total == 0
+            assert frame == b"\x82\x05hello"
 
 
 def test_server_full_refuses_with_503() -> None:
     with WebSocketBroadcaster(max_clients=1) as bc:
-        first, _ = _raw_client(bc)
+        first = _raw_client(bc)
         with first, socket.create_connection(bc.address, timeout=WAIT_S) as second:
             data, eof = _pump_read(bc, second, until=None)
             assert eof and data.startswith(b"HTTP/1.1 503 ")
             assert bc.stats.rejected["full"] == 1 and bc.clients == 1
 
 
-def test_stalled_handshake_times_out() -> None:
-    with WebSocketBroadcaster(handshake_timeout_s=0.1) as bc:
+def test_stalled_handshake_times_out_on_the_broadcasters_clock() -> None:
+    clock = FakeClock()
+    with WebSocketBroadcaster(handshake_timeout_s=5.0, clock=clock) as bc:
         with socket.create_connection(bc.address, timeout=WAIT_S) as sock:
             sock.sendall(b"GET /fba HTTP/1.1\r\n")  # and never the rest
+            deadline = time.monotonic() + WAIT_S
+            while bc.stats.accepted == 0 and time.monotonic() < deadline:
+                bc.pump(0.005)
+            clock.now += 4.999
+            for _ in range(3):
+                bc.pump(0.01)
+            assert bc.stats.rejected["timeout"] == 0 and bc.stats.accepted == 1
+            clock.now += 0.001
             data, eof = _pump_read(bc, sock, until=None)
         assert eof and data == b""
-        assert bc.stats.rejected["timeout"] == 1
+        assert bc.stats.rejected["timeout"] == 1 and bc.stats.rejected_total == 1
 
 
 @pytest.mark.parametrize(
     ("frame", "code"),
     [
-        (b"\x82\x05hello", 1002),  # unmasked
-        (b"\x82\xff" + struct.pack("!Q", 1 << 20) + os.urandom(4), 1009),  # announces 1 MiB
-        (_masked(0x2, b"x" * 5000), 1009),
-        (_masked(0x9, b"ping", fin=False), 1002),  # fragmented control frame
-        (b"\xc2\x80" + os.urandom(4), 1002),  # RSV1 set
-        (_masked(0x0, b"orphan"), 1002),  # continuation without a start
+        (b"\x82\x05hello", 1002),  # unmasked: a protocol error
+        (_masked(0x2, b"x" * 5000), 1009),  # over the 4 KiB a client may send
     ],
-    ids=["unmasked", "oversized_header", "oversized", "fragmented_ping", "rsv1", "orphan_continuation"],
+    ids=["unmasked", "oversized"],
 )
 def test_bad_client_frame_closes_that_client_only(bc: WebSocketBroadcaster, frame: bytes, code: int) -> None:
-    bad, _ = _raw_client(bc)
-    good, _ = _raw_client(bc)
+    bad, good = _raw_client(bc), _raw_client(bc)
     with bad, good:
         bad.sendall(frame)
         data, eof = _pump_read(bc, bad, until=None)
@@ -404,8 +453,8 @@ def test_bad_client_frame_closes_that_client_only(bc: WebSocketBroadcaster, fram
         assert got == b"\x82\x02ok"
 
 
-def test_client_ping_data_and_close_are_handled(bc: WebSocketBroadcaster) -> None:
-    sock, _ = _raw_client(bc)
+def test_client_messages_are_discarded_and_its_ping_and_close_answered(bc: WebSocketBroadcaster) -> None:
+    sock = _raw_client(bc)
     with sock:
         sock.sendall(_masked(0x1, b"ignored text") + _masked(0x2, b"ignored", fin=False) + _masked(0x0, b"!"))
         sock.sendall(_masked(0x9, b"are you there"))
@@ -420,26 +469,36 @@ def test_client_ping_data_and_close_are_handled(bc: WebSocketBroadcaster) -> Non
 # ---------------------------------------------------------------- a slow client
 
 
-def test_slow_client_is_dropped_without_blocking_and_the_queue_stays_bounded() -> None:
+def _fill_until_dropped(
+    bc: WebSocketBroadcaster, fast: socket.socket, packet: bytes
+) -> tuple[int, int, list[float]]:
+    """Send ``packet`` until the stalled client is dropped.
+
+    Returns:
+        (sends, bytes the fast client read, the duration of each send [s])
+    """
+    received = sends = 0
+    durations: list[float] = []
+    while sends < 20_000 and not bc.stats.dropped_slow:
+        sends += 1
+        start = time.perf_counter()
+        bc.send(packet)
+        durations.append(time.perf_counter() - start)
+        assert bc.stats.peak_queue <= bc.max_queue
+        with contextlib.suppress(BlockingIOError):
+            while chunk := fast.recv(1 << 20):
+                received += len(chunk)
+    return sends, received, durations
+
+
+def test_slow_client_is_dropped_at_its_queue_bound_and_the_others_get_everything() -> None:
     max_queue = 8
     packet = bytes(range(256)) * 5 + bytes(120)  # 1400 bytes
     with WebSocketBroadcaster(max_queue=max_queue) as bc:
-        slow, _ = _raw_client(bc, rcvbuf=4096)  # never reads
-        fast, _ = _raw_client(bc)
+        slow, fast = _raw_client(bc, rcvbuf=4096), _raw_client(bc)  # the slow one never reads
         fast.setblocking(False)
-        received = sends = 0
         with slow, fast:
-            while sends < 20_000:
-                sends += 1
-                start = time.perf_counter()
-                bc.send(packet)
-                assert time.perf_counter() - start < SEND_BUDGET_S
-                assert bc.stats.peak_queue <= max_queue
-                with contextlib.suppress(BlockingIOError):
-                    while chunk := fast.recv(1 << 20):
-                        received += len(chunk)
-                if bc.stats.dropped_slow:
-                    break
+            sends, received, _ = _fill_until_dropped(bc, fast, packet)
             assert bc.stats.dropped_slow == 1 and bc.clients == 1
             assert bc.stats.peak_queue == max_queue  # the bound was reached, never passed
             deadline = time.monotonic() + WAIT_S
@@ -450,6 +509,18 @@ def test_slow_client_is_dropped_without_blocking_and_the_queue_stays_bounded() -
                         received += len(chunk)
             assert received == sends * (len(packet) + 4)  # the fast client got every frame
             assert bc.send(packet) == 1
+
+
+@pytest.mark.timing
+def test_send_with_a_stalled_client_stays_within_a_generous_time_budget() -> None:
+    packet = bytes(1400)
+    with WebSocketBroadcaster(max_queue=64) as bc:
+        slow, fast = _raw_client(bc, rcvbuf=4096), _raw_client(bc)
+        fast.setblocking(False)
+        with slow, fast:
+            _, _, durations = _fill_until_dropped(bc, fast, packet)
+    assert bc.stats.dropped_slow == 1
+    assert max(durations) < SEND_BUDGET_S, f"slowest send {max(durations) * 1e3:.1f} ms"
 
 
 # ---------------------------------------------------------------- errors a user can act on
@@ -476,101 +547,52 @@ def test_unreachable_port_raises_a_clear_error() -> None:
         WebSocketReceiver(f"ws://127.0.0.1:{port}/fba", timeout_s=WAIT_S)
 
 
-@contextlib.contextmanager
-def _fake_server(reply: Callable[[str], bytes], *, hang_up: bool = False) -> Iterator[tuple[str, bytearray]]:
-    """A one-connection raw server: answers the handshake with ``reply(key)``; yields (url, what it read)."""
-    read = bytearray()
-    with socket.create_server(("127.0.0.1", 0)) as server:
-
-        def serve_one() -> None:
-            conn, _ = server.accept()
-            with conn:
-                conn.settimeout(WAIT_S)
-                request = conn.recv(4096)
-                key = request.split(b"Sec-WebSocket-Key: ", 1)[1].split(b"\r\n", 1)[0].decode()
-                conn.sendall(reply(key))
-                if hang_up:
-                    return
-                with contextlib.suppress(OSError):
-                    while chunk := conn.recv(4096):  # until the client hangs up
-                        read.extend(chunk)
-
-        thread = threading.Thread(target=serve_one, daemon=True)
-        thread.start()
-        yield f"ws://127.0.0.1:{server.getsockname()[1]}/fba", read
-        thread.join(WAIT_S)
-
-
-def _switching(key: str) -> bytes:
-    accept = base64.b64encode(hashlib.sha1((key + GUID).encode()).digest()).decode()
-    return (
-        "HTTP/1.1 101 Switching Protocols\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-        f"Sec-WebSocket-Accept: {accept}\r\n\r\n"
-    ).encode()
-
-
-def test_wrong_accept_value_is_refused() -> None:
-    def reply(key: str) -> bytes:
-        return _switching("not the client's key")
-
-    with _fake_server(reply) as (url, _):
-        with pytest.raises(StreamError, match="Sec-WebSocket-Accept is '.*', expected"):
-            WebSocketReceiver(url, timeout_s=WAIT_S)
-
-
-def test_masked_server_frame_is_a_protocol_error_closed_with_1002() -> None:
-    def reply(key: str) -> bytes:
-        mask = b"\x01\x02\x03\x04"
-        return _switching(key) + b"\x82\x85" + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(b"hello"))
-
-    with _fake_server(reply) as (url, read), WebSocketReceiver(url, timeout_s=WAIT_S) as rx:
-        with pytest.raises(
-            StreamError, match="server frames must not be masked; connection closed with code 1002"
-        ):
-            rx.recv()
-    assert read[0] == 0x88 and read[1] & 0x80  # the client's masked close frame
-    key, body = read[2:6], read[6 : 6 + (read[1] & 0x7F)]
-    assert struct.unpack("!H", bytes(b ^ key[i % 4] for i, b in enumerate(body[:2])))[0] == 1002
-
-
-def test_server_hanging_up_without_close_frame_is_a_clear_error() -> None:
-    def reply(key: str) -> bytes:
-        return _switching(key) + b"\x82\x02hi"
-
-    with _fake_server(reply, hang_up=True) as (url, _), WebSocketReceiver(url, timeout_s=WAIT_S) as rx:
-        assert rx.recv() == b"hi"
-        with pytest.raises(StreamError, match="closed the connection without a close frame"):
-            rx.recv()
-
-
 def test_broadcaster_bind_failure_and_remote_host_are_clear_errors() -> None:
     with socket.create_server(("127.0.0.1", 0)) as taken:
         port = taken.getsockname()[1]
         with pytest.raises(StreamError, match=f"cannot listen for WebSocket clients on 127.0.0.1:{port}"):
             WebSocketBroadcaster(port=port)
-    with pytest.raises(StreamError, match="refusing to listen on '0.0.0.0': only loopback"):
+    with pytest.raises(StreamError, match=r"refusing to listen on '0.0.0.0': only loopback \(localhost, 127"):
         WebSocketBroadcaster("0.0.0.0")
     with pytest.raises(StreamError, match="max_queue"):
         WebSocketBroadcaster(max_queue=0)
+
+
+def _ipv6_loopback() -> bool:
+    try:
+        with socket.socket(socket.AF_INET6, socket.SOCK_STREAM) as probe:
+            probe.bind(("::1", 0))
+    except OSError:
+        return False
+    return True
+
+
+@pytest.mark.parametrize("host", ["127.0.0.2", "localhost", "::1", "[::1]"])
+def test_broadcaster_listens_on_any_loopback_address(host: str) -> None:
+    if "::1" in host and not _ipv6_loopback():
+        pytest.skip("no IPv6 loopback here")
+    with WebSocketBroadcaster(host) as bc, pumped(bc, [b"hi"]):
+        with WebSocketReceiver(bc.url, timeout_s=WAIT_S) as rx:
+            assert rx.recv() == b"hi"
+    assert bc.url.startswith("ws://[::1]:" if "::1" in host else "ws://127.0.0.")
 
 
 def test_closed_broadcaster_and_oversized_packet_raise(bc: WebSocketBroadcaster) -> None:
     with pytest.raises(StreamError, match="limit max_message_bytes=1400"):
         bc.send(bytes(1401))
     bc.close()
-    with pytest.raises(StreamError, match="is closed"):
-        bc.send(b"late")
+    for pump in (True, False):
+        with pytest.raises(StreamError, match="is closed"):
+            bc.send(b"late", pump=pump)
 
 
-def test_wait_for_client_returns_when_one_connects_and_times_out_without():
-    import threading
-
+def test_wait_for_client_returns_when_one_connects_and_times_out_without() -> None:
     with WebSocketBroadcaster() as server:
         assert server.wait_for_client(0.2) is False
         joined = threading.Event()
 
         def join() -> None:
-            with connect(server.url, open_timeout=WAIT_S):
+            with _connect(server.url):
                 joined.set()
                 time.sleep(0.5)
 

@@ -159,11 +159,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
             parse_address(args.vmc) if args.vmc else None,
             ws_listen=parse_address(args.ws) if args.ws else None,
             allow_remote=args.allow_remote,
+            ws_allowed_origins=args.ws_allow_origin or (),
             quant_scale=args.quant_scale,
             intra_interval=args.intra_interval,
         )
         if streamer.websocket is not None:
-            print(f"serving the FBA stream to WebSocket clients at {streamer.websocket.url}", file=sys.stderr)
+            ws = streamer.websocket
+            print(
+                f"serving the FBA stream to WebSocket clients at {ws.url} (a page: {ws.page_url})",
+                file=sys.stderr,
+            )
             if not live:  # a file would be over before anyone joined: wait for the first client
                 print(f"waiting up to {WS_WAIT_S:g} s for a client before sending the file", file=sys.stderr)
                 if not streamer.websocket.wait_for_client(WS_WAIT_S):
@@ -202,7 +207,7 @@ def _cmd_receive(args: argparse.Namespace) -> int:
     from retarget.streaming import parse_address, receive
 
     if args.source:
-        from retarget.net.websocket import parse_url
+        from retarget.net.websocket_receiver import parse_url
 
         parse_url(args.source)  # a bad URL fails before the "receiving" line
     listen: tuple[str, int] | str = args.source or parse_address(args.listen)
@@ -350,6 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
         func=_cmd_run,
         to=None,
         ws=None,
+        ws_allow_origin=None,
         allow_remote=False,
         quant_scale=DEFAULT_QUANT_SCALE,
         intra_interval=DEFAULT_INTRA_INTERVAL,
@@ -364,6 +370,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--ws", metavar="HOST:PORT", help="also serve the FBA stream to WebSocket clients (browsers) at /fba"
     )
     send.add_argument("--allow-remote", action="store_true", help="let --ws listen on a non-loopback address")
+    send.add_argument(
+        "--ws-allow-origin",
+        action="append",
+        metavar="ORIGIN",
+        help="also let browser pages from ORIGIN (e.g. http://192.168.1.20:8000; 'null' for file:// "
+        "pages; '*' for any) open the --ws stream; loopback pages and the page at / always may (repeatable)",
+    )
     send.add_argument(
         "--quant-scale",
         type=int,

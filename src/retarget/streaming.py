@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,17 +36,24 @@ from retarget.net import (
     WebSocketReceiver,
     animations_from_frames,
 )
-from retarget.net.codec import DEFAULT_INTRA_INTERVAL, DEFAULT_QUANT_SCALE
-from retarget.net.ws_frames import CLOSE_GOING_AWAY, CLOSE_NORMAL
+from retarget.net.defaults import DEFAULT_INTRA_INTERVAL, DEFAULT_QUANT_SCALE
+from retarget.net.udp import bare_host
 
 logger = logging.getLogger(__name__)
 
 
 def parse_address(text: str, *, default_host: str = "127.0.0.1") -> tuple[str, int]:
-    """``HOST:PORT`` or ``:PORT`` -> (host, port)."""
+    """``HOST:PORT``, ``[IPV6]:PORT`` or ``:PORT`` -> (host, port); IPv6 hosts without brackets.
+
+    Raises:
+        RetargetError: not one of those forms, or the port is not 0-65535.
+    """
     host, sep, port = text.rpartition(":")
-    if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise RetargetError(f"an address is HOST:PORT (e.g. 127.0.0.1:9000); got {text!r}")
+    host = bare_host(host)
+    if not (sep and port.isascii() and port.isdigit() and int(port) <= 65535) or "[" in host or "]" in host:
+        raise RetargetError(
+            f"an address is HOST:PORT (e.g. 127.0.0.1:9000, [::1]:9000, localhost:9000); got {text!r}"
+        )
     return host or default_host, int(port)
 
 
@@ -59,6 +66,8 @@ class FrameStreamer:
         vmc_to: UDP destination of VMC (OSC), or ``None``.
         ws_listen: serve the FBA stream to WebSocket clients (browsers) on this (host, port).
         allow_remote: let ``ws_listen`` bind a non-loopback address.
+        ws_allowed_origins: browser origins let in beyond loopback pages and the server's own
+            page (see :func:`retarget.net.origins.origin_allowed`; ``*`` for any).
         quant_scale, intra_interval: the FBA encoder's settings (see :class:`~retarget.net.FbaEncoder`).
     """
 
@@ -70,6 +79,7 @@ class FrameStreamer:
         *,
         ws_listen: tuple[str, int] | None = None,
         allow_remote: bool = False,
+        ws_allowed_origins: Collection[str] = (),
         quant_scale: int = DEFAULT_QUANT_SCALE,
         intra_interval: int = DEFAULT_INTRA_INTERVAL,
     ):
@@ -88,7 +98,9 @@ class FrameStreamer:
         )
         self.websocket = None
         if ws_listen is not None:
-            self.websocket = WebSocketBroadcaster(ws_listen[0], ws_listen[1], allow_remote=allow_remote)
+            self.websocket = WebSocketBroadcaster(
+                ws_listen[0], ws_listen[1], allow_remote=allow_remote, allowed_origins=ws_allowed_origins
+            )
         self.frames = 0
         self.bytes = 0
 
@@ -240,7 +252,7 @@ def _receive_websocket(
             try:
                 packet = client.recv(0.05)
             except StreamClosedError as err:
-                if err.code in (CLOSE_NORMAL, CLOSE_GOING_AWAY):  # normal end / sender going away
+                if err.normal:  # normal end / sender going away
                     return None
                 raise
             if packet is None:

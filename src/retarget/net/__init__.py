@@ -12,7 +12,8 @@ from retarget.net.frame import (
 )
 from retarget.net.udp import FbaReceiver, FbaSender, StreamError, StreamStats
 from retarget.net.vmc import VmcError, VmcPoser, VmcSender
-from retarget.net.websocket import StreamClosedError, WebSocketBroadcaster, WebSocketReceiver
+from retarget.net.websocket import WebSocketBroadcaster
+from retarget.net.websocket_receiver import StreamClosedError, WebSocketReceiver
 
 __all__ = [
     "FbaDecoder",
