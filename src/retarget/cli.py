@@ -20,7 +20,7 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 from retarget import __version__  # noqa: E402
 from retarget.exceptions import RetargetError  # noqa: E402
-from retarget.net.codec import DEFAULT_INTRA_INTERVAL, DEFAULT_QUANT_SCALE  # noqa: E402
+from retarget.net.defaults import DEFAULT_INTRA_INTERVAL, DEFAULT_QUANT_SCALE  # noqa: E402
 from tracking.exceptions import TrackingError  # noqa: E402
 
 logger = logging.getLogger("retarget")
