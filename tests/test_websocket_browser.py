@@ -186,16 +186,21 @@ def test_chromium_joining_a_running_stream_gets_an_intra_frame_first(chromium: C
     streamer = FrameStreamer(avatar, None, None, ws_listen=("127.0.0.1", 0), intra_interval=1000)
     assert streamer.websocket is not None
     joint = avatar.joint("r_shoulder_flexion").qpos_index
+
+    def send(k: int) -> None:
+        qpos = avatar.rest_qpos.copy()
+        qpos[joint] = 0.3 * np.sin(0.2 * k)
+        streamer(k / 25.0, qpos)  # pumps the broadcaster: a page's handshake completes here
+
     try:
+        for k in range(10):  # an intra frame, then P frames: nobody listens yet
+            send(k)
         session = chromium.open(streamer.websocket.page_url)
         deadline = time.monotonic() + BROWSER_WAIT_S
         counters: dict[str, Any] | None = None
-        k = 0
         while time.monotonic() < deadline:
-            qpos = avatar.rest_qpos.copy()
-            qpos[joint] = 0.3 * np.sin(0.2 * k)
-            streamer(k / 25.0, qpos)  # pumps the broadcaster: the page's handshake completes here
             k += 1
+            send(k)
             counters = chromium.stream(session)
             if counters is not None and counters["packets"] >= 20:
                 break
@@ -204,7 +209,9 @@ def test_chromium_joining_a_running_stream_gets_an_intra_frame_first(chromium: C
         streamer.close()
     assert counters is not None and counters["packets"] >= 20, counters
     assert counters["first"] == "intra" and counters["intra"] == 1  # the join's, then P frames only
-    assert streamer.encoder.seq == k and k > counters["packets"]  # it joined a stream already running
+    assert (
+        streamer.encoder.seq == k + 1 and k + 1 - counters["packets"] >= 10
+    )  # it joined at frame 10 or later
 
 
 class _PageHandler(http.server.BaseHTTPRequestHandler):

@@ -19,7 +19,7 @@ restarted with the same fixed stream id, costs one intra interval more. Predicti
 reference is missing are dropped until the next intra frame; a P frame carries 8 bits of its
 sequence number and a check byte over the full number and the stream id, so one of an old stream
 (or from more than 128 frames away) fails the check and counts as "bad_crc". Memory is fixed: the
-receive buffer, the jitter slots, one held packet, a 64-bit seen window and counters. Time comes
+receive buffer, the jitter slots, one held header, a 64-bit seen window and counters. Time comes
 from a clock the receiver is given (``time.monotonic`` by default), so tests can drive it.
 """
 
