@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tracking import ConfigError, SkinConfig, adapt_to_samples, skin_mask
+from tracking import ConfigError, SkinConfig, skin_mask
 from tracking.scene2d import CLOTH_BGR, SKIN_BGR, SKIN_DARK_BGR
 from tracking.skin import clean_mask
 
@@ -89,17 +89,6 @@ def test_config_is_frozen() -> None:
     config = SkinConfig()
     with pytest.raises(AttributeError):
         config.cr_min = 1  # type: ignore[misc]
-
-
-def test_adaptation_tightens_within_the_fixed_cloud() -> None:
-    rng = np.random.default_rng(3)
-    samples = np.column_stack((rng.normal(150, 10, 500), rng.normal(145, 2, 500), rng.normal(112, 2, 500)))
-    fixed = SkinConfig()
-    adapted = adapt_to_samples(fixed, samples)
-    assert fixed.cr_min <= adapted.cr_min <= 145 <= adapted.cr_max <= fixed.cr_max
-    assert fixed.cb_min <= adapted.cb_min <= 112 <= adapted.cb_max <= fixed.cb_max
-    assert adapted.cr_max - adapted.cr_min < fixed.cr_max - fixed.cr_min
-    assert adapt_to_samples(fixed, samples[:10]) is fixed  # too few samples: unchanged
 
 
 @pytest.mark.shared

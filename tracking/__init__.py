@@ -1,7 +1,9 @@
 """tracking: the vision front end (frames in, plain data out).
 
 Sections 3 to 5 of Schreer et al., "Real-Time Avatar Animation Steered by Live Body Motion":
-fixed U,V skin-colour thresholds, blob recognition on a sub-sampled image, region growing inside
+a face detector and this person's skin colour learned from their face (the paper's fixed U,V
+skin-colour thresholds as the ``fixed`` mode), a running background that keeps static skin colours
+from becoming hands, blob recognition on a sub-sampled image, region growing inside
 bounding boxes, automatic initialisation, the hand-touching-face rule, the hand's own centre at the
 end of a bare arm, Harris features tracked with a dissimilarity check, and head turn (equations 1
 and 2) and nick (the features' foreshortening seen from a camera above; equation 1 for a frontal
@@ -29,10 +31,12 @@ from tracking.exceptions import (
     TracksFormatError,
     VideoSourceError,
 )
+from tracking.face_detector import FaceConfig, FaceDetection, FaceDetector
 from tracking.features import FaceFeatureTracker, FeatureConfig, FeatureStep
 from tracking.head_motion import HeadMotion, HeadMotionConfig, HeadMotionEstimator
 from tracking.initialisation import InitConfig
 from tracking.observation import (
+    FaceStatus,
     HandObservation,
     HeadObservation,
     Observation,
@@ -40,7 +44,9 @@ from tracking.observation import (
     TrackerStatus,
 )
 from tracking.overlay import draw_overlay
-from tracking.skin import SkinConfig, adapt_to_samples, skin_mask
+from tracking.scene_motion import MotionModelConfig
+from tracking.skin import SKIN_MODES, SkinConfig, skin_mask
+from tracking.skin_model import LearnedSkin, SkinModelConfig
 from tracking.sources import (
     CameraSource,
     Frame,
@@ -56,6 +62,7 @@ from tracking.tracks_csv import TRACKS_HEADER, TrackRow, read_tracks_csv, write_
 
 __all__ = [
     "EMPTY_BOX",
+    "SKIN_MODES",
     "TRACKS_HEADER",
     "Blob",
     "BlobConfig",
@@ -63,7 +70,11 @@ __all__ = [
     "Box",
     "CameraSource",
     "ConfigError",
+    "FaceConfig",
+    "FaceDetection",
+    "FaceDetector",
     "FaceFeatureTracker",
+    "FaceStatus",
     "FeatureConfig",
     "FeatureStep",
     "Frame",
@@ -76,10 +87,13 @@ __all__ = [
     "HeadObservation",
     "ImageFolderSource",
     "InitConfig",
+    "LearnedSkin",
     "MotionConfig",
+    "MotionModelConfig",
     "Observation",
     "Region",
     "SkinConfig",
+    "SkinModelConfig",
     "TargetState",
     "TrackRow",
     "Tracker",
@@ -90,7 +104,6 @@ __all__ = [
     "VideoFileSource",
     "VideoSource",
     "VideoSourceError",
-    "adapt_to_samples",
     "draw_overlay",
     "grow_region",
     "open_source",

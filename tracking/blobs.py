@@ -25,9 +25,17 @@ import numpy as np
 import numpy.typing as npt
 
 from tracking.box import EMPTY_BOX, Box
-from tracking.skin import SkinConfig, clean_mask, skin_mask
+from tracking.skin import SkinClassifier, clean_mask
 
-__all__ = ["Blob", "BlobMap", "Region", "grow_region", "recognise_blobs", "subsample_factor"]
+__all__ = [
+    "Blob",
+    "BlobMap",
+    "Region",
+    "grow_region",
+    "recognise_blobs",
+    "subsample",
+    "subsample_factor",
+]
 
 _DILATE_3x3 = np.ones((3, 3), np.uint8)
 
@@ -73,6 +81,7 @@ class BlobMap:
         labels: (h, w) int32 connected-component labels of ``mask``, 0 = background.
         blobs: the components of at least the minimum area, largest first.
         label_cells: (n_labels,) number of small-image cells of each label (index 0: background).
+        small: (h, w, 3) uint8 sub-sampled BGR frame the mask was segmented from.
     """
 
     factor: int
@@ -82,6 +91,7 @@ class BlobMap:
     labels: npt.NDArray[np.int32]
     blobs: tuple[Blob, ...]
     label_cells: npt.NDArray[np.int32]
+    small: npt.NDArray[np.uint8] | None = None
 
     def label_counts(self, box: Box) -> npt.NDArray[np.int64]:
         """(n_labels,) number of small-image cells of each label that lie (partly) inside ``box``."""
@@ -130,31 +140,39 @@ class BlobMap:
         return lut.take(cells)
 
 
+def subsample(frame_bgr: npt.NDArray[np.uint8], factor: int) -> npt.NDArray[np.uint8]:
+    """The sub-sampled frame: cell ``(i, j)`` is pixel ``(i f + f // 2, j f + f // 2)``."""
+    if factor <= 1:
+        return frame_bgr
+    height, width = frame_bgr.shape[:2]
+    sw, sh = max(width // factor, 1), max(height // factor, 1)
+    return np.asarray(cv2.resize(frame_bgr, (sw, sh), interpolation=cv2.INTER_NEAREST_EXACT), np.uint8)
+
+
 def recognise_blobs(
     frame_bgr: npt.NDArray[np.uint8],
-    config: SkinConfig,
+    config: SkinClassifier,
     *,
     factor: int,
     min_area_px: float,
+    small: npt.NDArray[np.uint8] | None = None,
 ) -> BlobMap:
     """Find the skin blobs of a frame on its sub-sampled image.
 
     Args:
         frame_bgr: (H, W, 3) uint8 BGR frame.
-        config: skin thresholds and morphology.
+        config: the skin classifier (fixed thresholds or a learned model) and its morphology.
         factor: sub-sampling factor ``f`` >= 1.
         min_area_px: smallest blob kept [px^2] (full resolution).
+        small: the frame already sub-sampled by ``factor`` (:func:`subsample`), if at hand.
 
     Returns:
         The :class:`BlobMap`, blobs sorted largest first.
     """
     height, width = frame_bgr.shape[:2]
-    sw, sh = max(width // factor, 1), max(height // factor, 1)
-    if factor > 1:
-        small = np.asarray(cv2.resize(frame_bgr, (sw, sh), interpolation=cv2.INTER_NEAREST_EXACT), np.uint8)
-    else:
-        small = frame_bgr
-    mask = clean_mask(skin_mask(small, config), config)
+    if small is None:
+        small = subsample(frame_bgr, factor)
+    mask = clean_mask(config.mask(small), config)
     count, raw_labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
         mask, connectivity=8, ltype=cv2.CV_32S, ccltype=cv2.CCL_GRANA
     )
@@ -177,7 +195,7 @@ def recognise_blobs(
     blobs.sort(key=lambda b: -b.area_px)
     cells = np.ascontiguousarray(stats[:, cv2.CC_STAT_AREA], dtype=np.int32)
     labels = np.asarray(raw_labels, np.int32)
-    return BlobMap(factor, width, height, mask, labels, tuple(blobs), cells)
+    return BlobMap(factor, width, height, mask, labels, tuple(blobs), cells, small)
 
 
 @dataclass(frozen=True)
@@ -313,7 +331,7 @@ def grow_region(
     blob_map: BlobMap,
     labels: Sequence[int],
     roi: Box,
-    config: SkinConfig,
+    config: SkinClassifier,
     *,
     exclude: Sequence[Box] = (),
     max_side_px: int = 160,
@@ -325,7 +343,7 @@ def grow_region(
         blob_map: the frame's blob recognition result.
         labels: labels of the seed blobs.
         roi: search box [px]; clipped to the frame.
-        config: skin thresholds.
+        config: the skin classifier.
         exclude: boxes whose pixels are left out (the paper's rule for a hand touching the face:
             only the part of the hand box outside the head box counts).
         max_side_px: boxes whose shorter side is longer than this are sampled with a stride so
@@ -352,7 +370,7 @@ def grow_region(
         if stride > 1:  # every stride-th pixel (an integer-ratio resize samples exactly those)
             view = np.asarray(cv2.resize(view, (w, h), interpolation=cv2.INTER_NEAREST), np.uint8)
         seed = mask[y : y + h, x : x + w]
-        cv2.bitwise_and(seed, skin_mask(view, config), dst=seed)
+        cv2.bitwise_and(seed, config.mask(view), dst=seed)
     return Region.from_mask(roi, mask, stride)
 
 

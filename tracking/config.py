@@ -3,6 +3,7 @@
 A TOML file holds one table per section; every key is optional and unknown keys are errors::
 
     [skin]
+    mode = "fixed"
     cr_min = 135
 
     [head_motion]
@@ -19,10 +20,13 @@ from pathlib import Path
 from typing import Any
 
 from tracking.exceptions import ConfigError
+from tracking.face_detector import FaceConfig
 from tracking.features import FeatureConfig
 from tracking.head_motion import HeadMotionConfig
 from tracking.initialisation import InitConfig
+from tracking.scene_motion import MotionModelConfig
 from tracking.skin import SkinConfig
+from tracking.skin_model import SkinModelConfig
 from tracking.targets import MotionConfig
 
 if sys.version_info >= (3, 11):
@@ -55,22 +59,25 @@ class BlobConfig:
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    """Every setting of :class:`tracking.Tracker`; the defaults are the paper's mode.
+    """Every setting of :class:`tracking.Tracker`.
 
-    The one exception: the nick comes from the features' foreshortening (:mod:`tracking.head_motion`),
+    By default the person is found by their face and their skin is learned from it
+    (``skin.mode = "auto"``); ``skin.mode = "fixed"`` is the paper's fixed cloud and colour-only
+    initialisation. The nick comes from the features' foreshortening (:mod:`tracking.head_motion`),
     which suits the paper's camera 30 degrees above the face. ``head_motion.nick_cue =
     "relative_motion"`` is the paper's equation 1 for it, the better cue for a frontal camera;
     ``HeadMotionConfig().for_camera(tilt_deg)`` picks one from the camera's tilt.
 
     Attributes:
-        skin: fixed U,V skin thresholds.
+        skin: the skin mode and the fixed U,V thresholds.
         blobs: sub-sampling and blob size.
         init: automatic initialisation rules.
         motion: prediction, loss and hand-point rules.
         features: facial corner detection and LK tracking.
         head_motion: turn/nick scale factors, nick cue and drift pull-back.
-        adaptive_skin: after initialisation, narrow the skin cloud around the face's colours
-            (optional refinement; the default is the paper's fixed thresholds).
+        face: the face detector and when it runs (adaptive and auto modes).
+        skin_model: how the skin colour is learned from the face (adaptive and auto modes).
+        scene_motion: the running background that tells moving hands from static skin colours.
     """
 
     skin: SkinConfig = field(default_factory=SkinConfig)
@@ -79,7 +86,9 @@ class TrackerConfig:
     motion: MotionConfig = field(default_factory=MotionConfig)
     features: FeatureConfig = field(default_factory=FeatureConfig)
     head_motion: HeadMotionConfig = field(default_factory=HeadMotionConfig)
-    adaptive_skin: bool = False
+    face: FaceConfig = field(default_factory=FaceConfig)
+    skin_model: SkinModelConfig = field(default_factory=SkinModelConfig)
+    scene_motion: MotionModelConfig = field(default_factory=MotionModelConfig)
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> TrackerConfig:
@@ -91,11 +100,6 @@ class TrackerConfig:
         kwargs: dict[str, Any] = {}
         for name, value in values.items():
             default = cls.__dataclass_fields__[name].default_factory  # type: ignore[misc]
-            if name == "adaptive_skin":
-                if not isinstance(value, bool):
-                    raise ConfigError(f"adaptive_skin must be true or false, got {value!r}")
-                kwargs[name] = value
-                continue
             if not isinstance(value, Mapping):
                 raise ConfigError(f"[{name}] must be a table of settings, got {value!r}")
             kwargs[name] = _section(default, name, value)  # type: ignore[arg-type]

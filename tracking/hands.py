@@ -30,6 +30,7 @@ the candidate must lie on that hand's side of the other hand.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import numpy.typing as npt
@@ -41,7 +42,7 @@ from tracking.config import TrackerConfig
 from tracking.hand_point import HandPart, hand_point
 from tracking.initialisation import is_hand_candidate, neck_zone
 from tracking.observation import LOST_HAND, HandObservation, TargetState
-from tracking.skin import SkinConfig
+from tracking.skin import SkinClassifier
 from tracking.targets import Track, shoulder_point
 
 __all__ = ["SIDES", "HandTracks", "face_zone"]
@@ -120,7 +121,7 @@ class HandTracks:
         side: str,
         blob: Blob,
         head: Track,
-        skin: SkinConfig,
+        skin: SkinClassifier,
     ) -> Region | None:
         """Begin tracking a hand on a blob; returns its region (None when it has no pixel)."""
         self._frame_size = (blob_map.frame_width, blob_map.frame_height)
@@ -153,7 +154,7 @@ class HandTracks:
         matches: dict[str, HandMatch],
         head_label: int,
         head: Track,
-        skin: SkinConfig,
+        skin: SkinClassifier,
     ) -> list[Region]:
         """Update the active hands from this frame's association; returns the grown regions."""
         self._frame_size = (blob_map.frame_width, blob_map.frame_height)
@@ -184,7 +185,7 @@ class HandTracks:
         blob: Blob,
         head_label: int,
         head: Track,
-        skin: SkinConfig,
+        skin: SkinClassifier,
     ) -> Region | None:
         region = grow_region(frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), skin)
         if region.is_empty:
@@ -207,7 +208,7 @@ class HandTracks:
         side: str,
         labels: list[int],
         head: Track,
-        skin: SkinConfig,
+        skin: SkinClassifier,
     ) -> list[Region]:
         cfg = self.config.motion
         track = self.tracks[side]
@@ -248,7 +249,7 @@ class HandTracks:
         blob_map: BlobMap,
         blob: Blob,
         head: Track,
-        skin: SkinConfig,
+        skin: SkinClassifier,
     ) -> list[Region]:
         region = grow_region(frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), skin)
         if region.is_empty:
@@ -352,9 +353,21 @@ class HandTracks:
         blob_map: BlobMap,
         used: set[int],
         head: Track,
-        skin: SkinConfig,
+        skin: SkinClassifier,
+        *,
+        plausible: Callable[[BlobMap, Blob], bool] | None = None,
     ) -> list[Region]:
-        """Start LOST hands on unused hand-candidate blobs; returns the new hands' regions."""
+        """Start LOST hands on unused hand-candidate blobs; returns the new hands' regions.
+
+        Args:
+            frame: the frame.
+            blob_map: its blobs.
+            used: labels of blobs taken by the head and the tracked hands.
+            head: the head's track.
+            skin: the skin classifier.
+            plausible: a further test a candidate blob must pass (the adaptive modes' reach and
+                motion rules), or None.
+        """
         lost = [side for side in SIDES if not self.tracks[side].active]
         if not lost or not head.active:
             return []
@@ -365,6 +378,7 @@ class HandTracks:
             if b.label not in used
             and is_hand_candidate(b, head.box, head.ref_area_px, self.config.init)
             and not any(b.box.overlaps(s) for s in searches)
+            and (plausible is None or plausible(blob_map, b))
         ]
         if not candidates:
             return []

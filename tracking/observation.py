@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from tracking.box import EMPTY_BOX, Box
 
 __all__ = [
+    "FaceStatus",
     "HandObservation",
     "HeadObservation",
     "Observation",
@@ -46,6 +47,24 @@ class TrackerStatus(str, enum.Enum):
     """A person's head is followed (hands may be in any state)."""
 
 
+class FaceStatus(str, enum.Enum):
+    """What a user should know about the face the tracker sees (or does not see)."""
+
+    OK = "ok"
+    """A face was found and is large, bright and inside the frame enough to track."""
+    NO_FACE = "no_face"
+    """No face found (the tracker is searching)."""
+    TOO_SMALL = "too_small"
+    """A face is tracked but narrower than ``face.min_face_px``: move closer or film at a higher
+    resolution."""
+    TOO_DARK = "too_dark"
+    """A face is tracked but its skin is darker than ``face.min_face_luma``: add light."""
+    AT_BORDER = "at_border"
+    """The face is partly out of the frame: centre the person in the view."""
+    UNCHECKED = "unchecked"
+    """A head is tracked by colour alone (fixed skin mode, or auto before a face was detected)."""
+
+
 @dataclass(frozen=True)
 class HandObservation:
     """One hand in one frame.
@@ -75,7 +94,10 @@ class HeadObservation:
 
     Attributes:
         box: head bounding box [px]; ``EMPTY_BOX`` when LOST.
-        face_center_px: mean of the face's skin pixels (x, y) [px]; NaN when LOST.
+        face_center_px: the face's centre (x, y) [px]: the centre of the face detector's box,
+            carried from frame to frame by the face skin's motion (adaptive skin modes), or the mean
+            of the face's skin pixels (fixed mode, or before the detector saw the face); NaN when
+            LOST.
         state: how the box was obtained.
     """
 
@@ -106,6 +128,8 @@ class Observation:
         nick_rate_deg: change of nick in this frame [deg/frame].
         num_features: facial features tracked in this frame [-].
         frame_size: (width, height) of the frame [px].
+        face_status: what is known of the face: found and fine, not found, too small, too dark,
+            partly out of view, or not checked (colour-only tracking).
     """
 
     frame_index: int
@@ -120,6 +144,7 @@ class Observation:
     nick_rate_deg: float = 0.0
     num_features: int = 0
     frame_size: tuple[int, int] = (0, 0)
+    face_status: FaceStatus = FaceStatus.NO_FACE
 
     @property
     def found(self) -> bool:

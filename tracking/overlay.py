@@ -1,8 +1,8 @@
 """Draws what the paper's figures show on a copy of a BGR frame.
 
 Head and hand boxes (Fig. 5-7), the segmented skin pixels tinted (Fig. 2, 7), the facial feature
-markers and the big cross at their median (Fig. 3), labels R and L for the person's hands, and a
-status line with turn and nick.
+markers and the big cross at their median (Fig. 3), labels R and L for the person's hands, the face
+detector's box on the frames it ran, and a status line with turn, nick and the face status.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ LEFT_COLOUR = (0, 200, 0)
 SKIN_TINT = (255, 0, 255)
 FEATURE_COLOUR = (0, 255, 255)
 MEDIAN_COLOUR = (255, 255, 255)
+FACE_COLOUR = (0, 140, 255)
 _STATE_MARK = {
     TargetState.TRACKED: "",
     TargetState.OCCLUDED: "(occ)",
@@ -62,6 +63,8 @@ def draw_overlay(
         if math.isfinite(mx) and math.isfinite(my):
             size = int(24 * scale)
             cv2.drawMarker(out, (int(mx), int(my)), MEDIAN_COLOUR, cv2.MARKER_CROSS, size, 2)
+        if debug.face is not None:  # the face detector ran on this frame and found this face
+            _box(out, debug.face.box, FACE_COLOUR, 1)
     head = observation.head
     if not head.box.is_empty:
         _box(out, head.box, HEAD_COLOUR, 2)
@@ -76,6 +79,7 @@ def draw_overlay(
     text = (
         f"#{observation.frame_index} {observation.status.value}  turn {observation.turn_deg:+.1f}"
         f"  nick {observation.nick_deg:+.1f} deg  features {observation.num_features}"
+        f"  face {observation.face_status.value}"
     )
     cv2.putText(out, text, (8, int(20 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (0, 0, 0), 3)
     cv2.putText(out, text, (8, int(20 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), 1)

@@ -12,8 +12,9 @@ encoding MPEG and H.264 video is decoded from. The cloud is a rectangle in (Cr, 
   rectangle.
 
 The defaults were tuned on the shared clips (light skin on a white wall, dark skin on red and grey,
-a colour-graded close-up, a signer on grey); see :class:`SkinConfig`. An optional adaptive refinement
-(:func:`adapt_to_samples`) narrows the cloud around the colours of a tracked face.
+a colour-graded close-up, a signer on grey); see :class:`SkinConfig`. Such thresholds fail in the
+next room: the default mode learns the person's skin from their detected face instead
+(:mod:`tracking.skin_model`) and keeps this cloud as the ``fixed`` mode.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from dataclasses import dataclass
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -28,9 +30,26 @@ import numpy.typing as npt
 
 from tracking.exceptions import ConfigError
 
-__all__ = ["SkinConfig", "adapt_to_samples", "clean_mask", "skin_mask"]
+__all__ = ["SKIN_MODES", "SkinClassifier", "SkinConfig", "clean_mask", "skin_mask"]
 
 _Bounds = tuple[tuple[int, int, int], tuple[int, int, int]]
+
+SKIN_MODES = ("fixed", "adaptive", "auto")
+"""``fixed``: the paper's cloud and colour-only initialisation. ``adaptive``: the face detector finds
+the person and the skin colour is learned from their face (:mod:`tracking.skin_model`). ``auto``
+(default): adaptive, but the fixed cloud where the face's skin cannot be learned (too few skin
+pixels, too dark)."""
+
+
+class SkinClassifier(Protocol):
+    """What blob recognition and region growing need of a skin model (fixed or learned)."""
+
+    open_px: int
+    close_px: int
+
+    def mask(self, image_bgr: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
+        """(h, w) uint8 mask of a BGR image, 255 = skin."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -61,6 +80,8 @@ class SkinConfig:
         dark_cr_min: lowest Cr of a skin pixel darker than ``dark_y`` [code value].
         open_px: side of the square opening kernel on the sub-sampled mask [small px]; 0 = none.
         close_px: side of the square closing kernel on the sub-sampled mask [small px]; 0 = none.
+        mode: ``"fixed"``, ``"adaptive"`` or ``"auto"`` (:data:`SKIN_MODES`); the thresholds above
+            are the fixed cloud, used in fixed mode and by auto where no face skin was learned.
     """
 
     y_min: int = 60
@@ -73,9 +94,14 @@ class SkinConfig:
     dark_cr_min: int = 137
     open_px: int = 2
     close_px: int = 3
+    mode: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.mode not in SKIN_MODES:
+            raise ConfigError(f"skin.mode must be one of {list(SKIN_MODES)}, got {self.mode!r}")
         for field in dataclasses.fields(self):
+            if field.name == "mode":
+                continue
             value = getattr(self, field.name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 raise ConfigError(
@@ -110,6 +136,10 @@ class SkinConfig:
             )
         return self.lower_upper(), dark
 
+    def mask(self, image_bgr: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
+        """(h, w) uint8 mask of a BGR image, 255 = inside the fixed cloud (:func:`skin_mask`)."""
+        return skin_mask(image_bgr, self)
+
     def lower_upper(self) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
         """The (Y, Cr, Cb) bounds of the bright part of the cloud, for ``cv2.inRange``."""
         return (
@@ -136,7 +166,7 @@ def skin_mask(image_bgr: npt.NDArray[np.uint8], config: SkinConfig) -> npt.NDArr
     return np.asarray(mask, np.uint8)
 
 
-def clean_mask(mask: npt.NDArray[np.uint8], config: SkinConfig) -> npt.NDArray[np.uint8]:
+def clean_mask(mask: npt.NDArray[np.uint8], config: SkinClassifier) -> npt.NDArray[np.uint8]:
     """Morphological clean-up of a sub-sampled skin mask: opening removes specks, closing fills holes.
 
     Args:
@@ -167,48 +197,3 @@ def _morph(mask: npt.NDArray[np.uint8], size: int, *, opening: bool) -> npt.NDAr
 def _square(size: int) -> npt.NDArray[np.uint8]:
     """A square structuring element of side ``size`` (cached; not to be modified)."""
     return np.ones((size, size), np.uint8)
-
-
-def adapt_to_samples(
-    config: SkinConfig,
-    samples_ycrcb: npt.ArrayLike,
-    *,
-    spread: float = 2.5,
-    min_half_width: int = 4,
-) -> SkinConfig:
-    """Narrow the fixed cloud around the colours of known skin pixels (optional adaptive mode).
-
-    The new Cr and Cb ranges are ``median +- spread * 1.4826 * MAD`` of the samples (at least
-    ``min_half_width`` wide on each side), intersected with the fixed cloud, so adaptation can only
-    tighten the paper's thresholds, never drift out of the global skin-colour cloud.
-
-    Args:
-        config: the fixed thresholds to tighten.
-        samples_ycrcb: (n, 3) Y, Cr, Cb code values of pixels known to be skin (e.g. the face).
-        spread: half-width of the new range in robust standard deviations.
-        min_half_width: smallest half-width of the new range [code value].
-
-    Returns:
-        A new :class:`SkinConfig`; ``config`` itself when there are fewer than 50 samples.
-    """
-    samples = np.asarray(samples_ycrcb, dtype=np.float64).reshape(-1, 3)
-    if len(samples) < 50:
-        return config
-    med = np.median(samples, axis=0)
-    mad = 1.4826 * np.median(np.abs(samples - med), axis=0)
-    half = np.maximum(spread * mad, min_half_width)
-    cr_lo, cb_lo = (int(np.floor(v)) for v in med[1:] - half[1:])
-    cr_hi, cb_hi = (int(np.ceil(v)) for v in med[1:] + half[1:])
-    cr_min = int(np.clip(cr_lo, config.cr_min, config.cr_max))
-    cr_max = int(np.clip(cr_hi, cr_min, config.cr_max))
-    cb_min = int(np.clip(cb_lo, config.cb_min, config.cb_max))
-    cb_max = int(np.clip(cb_hi, cb_min, config.cb_max))
-    dark_cr_min = int(np.clip(max(config.dark_cr_min, cr_min), cr_min, 255))
-    return dataclasses.replace(
-        config,
-        cr_min=cr_min,
-        cr_max=cr_max,
-        cb_min=cb_min,
-        cb_max=cb_max,
-        dark_cr_min=dark_cr_min,
-    )
