@@ -11,7 +11,12 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
+# opencv-contrib-python-headless replaced opencv-python-headless (it carries the face detector's
+# cascades); both install the cv2 package, so an older venv drops the plain wheel (and the contrib
+# one, which it may have overwritten) before the install puts contrib back alone.
 $(STAMP): pyproject.toml | $(BIN)/python
+	if $(BIN)/python -m pip show -q opencv-python-headless >/dev/null 2>&1; then \
+	  $(BIN)/python -m pip uninstall --quiet -y opencv-python-headless opencv-contrib-python-headless; fi
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 

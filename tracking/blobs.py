@@ -156,6 +156,7 @@ def recognise_blobs(
     factor: int,
     min_area_px: float,
     small: npt.NDArray[np.uint8] | None = None,
+    mask: npt.NDArray[np.uint8] | None = None,
 ) -> BlobMap:
     """Find the skin blobs of a frame on its sub-sampled image.
 
@@ -165,6 +166,8 @@ def recognise_blobs(
         factor: sub-sampling factor ``f`` >= 1.
         min_area_px: smallest blob kept [px^2] (full resolution).
         small: the frame already sub-sampled by ``factor`` (:func:`subsample`), if at hand.
+        mask: the small image's skin mask (255 = skin) when the caller decided it, else
+            ``config.mask(small)``.
 
     Returns:
         The :class:`BlobMap`, blobs sorted largest first.
@@ -172,7 +175,7 @@ def recognise_blobs(
     height, width = frame_bgr.shape[:2]
     if small is None:
         small = subsample(frame_bgr, factor)
-    mask = clean_mask(config.mask(small), config)
+    mask = clean_mask(config.mask(small) if mask is None else mask, config)
     count, raw_labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
         mask, connectivity=8, ltype=cv2.CV_32S, ccltype=cv2.CCL_GRANA
     )

@@ -10,6 +10,11 @@ heads, the profile one, run on the image and on its mirror image (it was trained
 They ship in the ``opencv-contrib-python-headless`` wheel (``cv2.data.haarcascades``); OpenCV 5's
 main wheel dropped the cascade classifier.
 
+The grey image is not equalised: the cascades normalise each window's variance, and a global
+equalisation flattens the contrast inside a face that is much darker or lighter than its room
+(synthetic scenes: 0-3 of 20 frames of a brown face found with it, 15 without; HaGRID's photos 26
+and 27 of 28, head_nodding's frames 46 and 43 of 54).
+
 Cost is bounded by the size range searched: the grey image is scaled so that the smallest face
 sought is ``window_px`` (about the cascade's 24 px window), and only sizes up to the largest face
 sought are scanned.
@@ -182,7 +187,6 @@ class FaceDetector:
         if scale < 1.0:
             size = (max(1, round(box.width * scale)), max(1, round(box.height * scale)))
             grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
-        grey = cv2.equalizeHist(grey)
         min_px = max(20, int(lo * scale))
         max_px = max(min_px, int(np.ceil(hi * scale)))
         found = self._run(self._frontal, grey, min_px, max_px, flip=False)

@@ -11,8 +11,11 @@ fingertips). The rule:
 3. The hand end. The arm's body end (the elbow where a sleeve starts, or the shoulder) moves much
    less than the hand, so while an arm is tracked its body end is the end nearer the previous body
    end; without one, the hand end is the end nearer the hand's predicted point; when neither choice
-   is clear (or at the start), it is the end farther from the estimated shoulder. So a forearm
-   raised to the face, whose hand is nearer the shoulder than its elbow, keeps its hand end.
+   is clear (or at the start), it is the end nearer the region's far end from the estimated
+   shoulder, walking inside the region. So a forearm
+   raised to the face, whose hand is nearer the shoulder than its elbow, keeps its hand end. At the
+   start the hand is the region's far end from the shoulder along the region itself (a geodesic
+   walk, :func:`geodesic_far_end`), so a bent bare arm gets its hand end too.
 4. Near the hand end the arm's direction is the principal axis of the pixels within
    ``AXIS_REACH`` hand lengths of it. The hand is the slice of pixels within one hand length of the
    end along that axis, or up to the wrist where the width profile shows one (a palm seen flat is
@@ -30,13 +33,14 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 
 from tracking.blobs import Region
 from tracking.box import Box
 
-__all__ = ["HandPart", "hand_end", "hand_point"]
+__all__ = ["HandPart", "geodesic_far_end", "hand_end", "hand_point"]
 
 MAX_POINTS = 700
 """A region is sampled on a grid of at most about this many points (its centroid to a fraction of
@@ -69,6 +73,13 @@ this many hand lengths inside the frame: the visible point nearest the hand [-].
 CLEAR_ROOT = 0.25
 """The previous body end picks the body end when one end is nearer by this many hand lengths [-]."""
 
+EXIT_LENGTH = 0.8
+"""A region this many hand lengths long that touches the frame's border is treated as an arm (its
+hand end may be out of view), however compact [-]."""
+
+STALE_ROOT = 1.0
+"""A previous body end farther than this many hand lengths from the region is not its end [-]."""
+
 CLEAR_PREDICTION = 0.5
 """The predicted hand point picks the hand end when one end is nearer by this many hand lengths
 (more than for the body end: after a foreshortened, compact blob the prediction is its centroid)."""
@@ -82,12 +93,15 @@ class HandPart(NamedTuple):
         box: bounding box of the hand part [px].
         area_px: area of the hand part [px^2].
         root: the arm's body end (x, y) [px]; NaN for a hand alone.
+        cut: True when the arm's hand end lies on the frame's border: the hand itself is (mostly)
+            out of view, and ``point`` is the visible end of the arm.
     """
 
     point: tuple[float, float]
     box: Box
     area_px: float
     root: tuple[float, float] = (float("nan"), float("nan"))
+    cut: bool = False
 
 
 def _known(p: tuple[float, float]) -> bool:
@@ -111,6 +125,56 @@ def _ends(
     return i1, i2, d1
 
 
+GEODESIC_CELLS = 48
+"""The geodesic rule works on the region's mask pooled to at most this many cells on its longer side."""
+
+
+def geodesic_far_end(region: Region, shoulder: tuple[float, float]) -> tuple[float, float]:
+    """The region's point farthest from the shoulder along the region (through its own pixels) [px].
+
+    An arm's skin is connected from its body end to the hand: walking inside the region from the
+    pixel nearest the shoulder, the hand is the last pixel reached. A bent bare arm (upper arm down,
+    forearm up to the chest, or raised to wave) has its hand nearer the shoulder in a straight line
+    than its elbow, but not along the arm.
+
+    Args:
+        region: the skin region, not empty.
+        shoulder: the estimated shoulder (x, y) [px].
+    """
+    mask = region.mask
+    rows, cols = mask.shape
+    k = max(1, -(-max(rows, cols) // GEODESIC_CELLS))
+    pad_r, pad_c = (-rows) % k, (-cols) % k
+    padded = np.pad(mask, ((0, pad_r), (0, pad_c))) if pad_r or pad_c else mask
+    grid = padded.reshape(padded.shape[0] // k, k, padded.shape[1] // k, k).max(axis=(1, 3)) > 0
+    ys, xs = np.nonzero(grid)
+    if len(xs) == 0:
+        return region.centroid
+    cell = k * region.stride
+    px = region.roi.x0 + (xs + 0.5) * cell
+    py = region.roi.y0 + (ys + 0.5) * cell
+    seed = int(np.argmin((px - shoulder[0]) ** 2 + (py - shoulder[1]) ** 2))
+    inside = grid.astype(np.uint8)
+    reached = np.zeros_like(inside)
+    reached[ys[seed], xs[seed]] = 1
+    steps = np.zeros(grid.shape, np.int32)
+    kernel = np.ones((3, 3), np.uint8)
+    for step in range(1, grid.size + 1):  # breadth-first: one 8-neighbour ring per step
+        grown = cv2.dilate(reached, kernel) & inside
+        new = grown > reached
+        if not new.any():
+            break
+        steps[new] = step
+        reached = grown
+    far = steps[ys, xs]
+    best = far.max()
+    # among the farthest cells, the one farthest from the seed in a straight line
+    pick = np.flatnonzero(far == best)
+    d2 = (px[pick] - px[seed]) ** 2 + (py[pick] - py[seed]) ** 2
+    i = int(pick[int(np.argmax(d2))])
+    return (float(px[i]), float(py[i]))
+
+
 def _hand_first(
     e1: tuple[float, float],
     e2: tuple[float, float],
@@ -118,8 +182,14 @@ def _hand_first(
     hand_length_px: float,
     predicted: tuple[float, float] | None,
     root: tuple[float, float] | None,
+    far_end: tuple[float, float] | None = None,
 ) -> bool:
-    """True when ``e1`` is the hand end and ``e2`` the body end (rule 3 of the module)."""
+    """True when ``e1`` is the hand end and ``e2`` the body end (rule 3 of the module).
+
+    ``far_end``: the region's geodesic far end from the shoulder (:func:`geodesic_far_end`), which
+    decides when neither the previous body end nor the prediction does; without it, the end
+    farther from the shoulder in a straight line.
+    """
     if root is not None and _known(root):
         d1, d2 = math.dist(e1, root), math.dist(e2, root)
         if abs(d1 - d2) >= CLEAR_ROOT * hand_length_px:
@@ -128,7 +198,26 @@ def _hand_first(
         d1, d2 = math.dist(e1, predicted), math.dist(e2, predicted)
         if abs(d1 - d2) >= CLEAR_PREDICTION * hand_length_px:
             return d1 < d2
+    if far_end is not None:
+        return math.dist(e1, far_end) <= math.dist(e2, far_end)
     return math.dist(e1, shoulder) >= math.dist(e2, shoulder)
+
+
+def _decided(
+    e1: tuple[float, float],
+    e2: tuple[float, float],
+    hand_length_px: float,
+    predicted: tuple[float, float] | None,
+    root: tuple[float, float] | None,
+) -> bool:
+    """True when the previous body end or the prediction picks the hand end (rule 3's first two)."""
+    if root is not None and _known(root):
+        if abs(math.dist(e1, root) - math.dist(e2, root)) >= CLEAR_ROOT * hand_length_px:
+            return True
+    if predicted is not None and _known(predicted):
+        if abs(math.dist(e1, predicted) - math.dist(e2, predicted)) >= CLEAR_PREDICTION * hand_length_px:
+            return True
+    return False
 
 
 def hand_end(
@@ -166,6 +255,17 @@ def _principal_axis(xs: npt.NDArray[np.float64], ys: npt.NDArray[np.float64]) ->
     sxx, syy, sxy = float(dx @ dx), float(dy @ dy), float(dx @ dy)
     angle = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
     return (math.cos(angle), math.sin(angle))
+
+
+def _leaves_frame(box: Box, frame_size: tuple[int, int] | None, hand_length_px: float) -> bool:
+    """True when a region at least ``EXIT_LENGTH`` hand lengths long runs into the frame's border:
+    a forearm whose hand is out of view, not a hand alone."""
+    if frame_size is None:
+        return False
+    width, height = frame_size
+    long_side = max(box.width, box.height)
+    touches = box.x0 <= 1 or box.y0 <= 1 or box.x1 >= width - 1 or box.y1 >= height - 1
+    return touches and long_side >= EXIT_LENGTH * hand_length_px
 
 
 def _on_border(p: tuple[float, float], frame_size: tuple[int, int], margin: float) -> bool:
@@ -233,15 +333,20 @@ def hand_point(
         The :class:`HandPart`: its centroid, box and area.
     """
     box = region.box
-    if box.width**2 + box.height**2 <= hand_length_px**2:
+    if box.width**2 + box.height**2 <= hand_length_px**2 and not _leaves_frame(box, frame_size, hand_length_px):
         return HandPart(region.centroid, box, region.area_px)
+    if root is not None and _known(root) and box.distance_to(*root) > STALE_ROOT * hand_length_px:
+        root = None  # the arm's body end of an earlier region (another arm, or two merged): not this one
     xs, ys = region.coords(max_points=MAX_POINTS)
     n = len(xs)
     if n < 3:
         return HandPart(region.centroid, box, region.area_px)
     i1, i2, d1 = _ends(xs, ys, region.centroid)
     e1, e2 = (float(xs[i1]), float(ys[i1])), (float(xs[i2]), float(ys[i2]))
-    if _hand_first(e1, e2, shoulder, hand_length_px, predicted, root):
+    far_end = None
+    if not _decided(e1, e2, hand_length_px, predicted, root):
+        far_end = geodesic_far_end(region, shoulder)
+    if _hand_first(e1, e2, shoulder, hand_length_px, predicted, root, far_end):
         (tx, ty), body, d_tip = e1, e2, d1
     else:
         (tx, ty), body = e2, e1
@@ -255,7 +360,8 @@ def hand_point(
     start = float(along.min())
     along -= start
     step = max(1.0, math.sqrt(region.area_px / n))  # grid spacing of coords()
-    if frame_size is not None and _on_border((tx, ty), frame_size, 2.0 + step):
+    cut = frame_size is not None and _on_border((tx, ty), frame_size, 2.0 + step)
+    if cut:
         length = CUT_SLICE * hand_length_px
     else:
         arm_end = (body[0] - tx) * ax + (body[1] - ty) * ay - start
@@ -273,4 +379,4 @@ def hand_point(
     hand_box = Box(
         math.floor(px.min()), math.floor(py.min()), math.ceil(px.max() + step), math.ceil(py.max() + step)
     )
-    return HandPart((x, y), hand_box, region.area_px * total / n, body)
+    return HandPart((x, y), hand_box, region.area_px * total / n, body, cut)

@@ -80,6 +80,9 @@ class HandTracks:
 
     def __init__(self, config: TrackerConfig) -> None:
         self.config = config
+        # the adaptive modes report an arm that leaves the frame at its hand end as unseen (the hand
+        # is out of view); the paper's mode reports the arm's visible end
+        self._cut_is_unseen = config.skin.mode != "fixed"
         self.reset()
 
     def reset(self) -> None:
@@ -129,6 +132,8 @@ class HandTracks:
         if region.is_empty:
             return None
         part = self._hand_part(region, head, side, predicted=False)
+        if part.cut and self._cut_is_unseen:
+            return None
         self.tracks[side].start(part.point, part.box, region.box, part.area_px)
         self.reported[side] = part.point
         self.roots[side] = part.root
@@ -191,6 +196,9 @@ class HandTracks:
         if region.is_empty:
             return None
         part = self._hand_part(region, head, side)
+        if part.cut and self._cut_is_unseen:
+            self._update_unseen(side)
+            return region
         track = self.tracks[side]
         reach = 2.0 * blob_map.factor
         if track.state is TargetState.OCCLUDED:  # coming off the face: the wrist may be dark

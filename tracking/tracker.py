@@ -336,7 +336,7 @@ class Tracker:
         width = max(float(head.box.width), 1.0)
         hand_length = self.config.motion.hand_length * width
         reach = HAND_REACH * width
-        point = (float(head.point[0]), float(head.point[1]))
+        point = self._face_centre()
         cx, cy = blob.centroid
         if all(
             math.dist((cx, cy), shoulder_point(point, width, side, self.config.motion)) > reach
@@ -394,6 +394,8 @@ class Tracker:
             return False
         box = self._head_box_of(region.box)
         face = region.within(box)
+        if face.is_empty:
+            return False
         mean, area = face.centroid, face.area_px
         self._features.reset()
         count = self._features.prepare(frame, box, face)
@@ -524,12 +526,15 @@ class Tracker:
         measured = self._head_box_of(region.box)
         if not contact and not self._plausible_head_size(measured):
             contact = True  # an arm or hand merged with the head's blob: keep the size
+        if not contact and region.within(self._smoothed_head_box(measured, keep=True)).is_empty:
+            contact = True  # no face skin inside the head box: hold it
         if contact:
             dx, dy = self._step.median_displacement()
             if self._step.tracked < self.config.head_motion.min_features:
                 dx, dy = 0.0, 0.0
             box = head.box.shifted(dx, dy)
-            mean = (self._face_mean[0] + dx, self._face_mean[1] + dy)
+            base = self._face_mean if math.isfinite(self._face_mean[0]) else tuple(head.point.tolist())
+            mean = (base[0] + dx, base[1] + dy)
             head.measure(mean, box, box, state=TargetState.OCCLUDED, confidence=0.7, alpha=alpha)
             self._motion = self._head_motion.hold()
             self._features.prepare(frame, box, region.within(box).without(self._hands.boxes()))
@@ -561,14 +566,18 @@ class Tracker:
         jump = self.config.motion.head_size_jump
         return width <= 0 or (1.0 - jump) * width <= box.width <= (1.0 + jump) * width
 
-    def _smoothed_head_box(self, box: Box) -> Box:
-        """The measured head box with its size smoothed over frames (the size becomes the state)."""
+    def _smoothed_head_box(self, box: Box, *, keep: bool = False) -> Box:
+        """The measured head box with its size smoothed over frames (the size becomes the state).
+
+        ``keep=True`` computes the box without taking its size into the state.
+        """
         width, height = float(box.width), float(box.height)
         if self._head_size[0] > 0:
             s = self.config.motion.head_size_smoothing
             width = (1 - s) * self._head_size[0] + s * width
             height = (1 - s) * self._head_size[1] + s * height
-        self._head_size = (width, height)
+        if not keep:
+            self._head_size = (width, height)
         cx = (box.x0 + box.x1) / 2.0
         return Box.from_center(cx, box.y0 + height / 2.0, width, height)
 
