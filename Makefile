@@ -5,7 +5,15 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench clean web
+
+# The browser client (web/: three.js from npm, bundled by esbuild) is built into the package, so
+# the wheel carries it. Without npm the Python side works as before: `/` serves a small page that
+# only counts packets, and the browser tests skip with a reason.
+WEB_BUILT := src/retarget/net/web_page/index.html
+WEB_STAMP := web/node_modules/.installed
+WEB_SOURCES := $(wildcard web/src/*) web/build.mjs src/retarget/fba/data/baps.csv src/retarget/fba/data/faps.csv
+NPM := $(shell command -v npm 2>/dev/null)
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -15,11 +23,26 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-demo: $(STAMP)
+demo: $(STAMP) web
 	$(BIN)/retarget demo --out out/demo
 
-test: $(STAMP)
+test: $(STAMP) web
 	$(BIN)/python -m pytest -q
+
+ifdef NPM
+web: $(WEB_BUILT)
+
+$(WEB_STAMP): web/package.json web/package-lock.json
+	cd web && npm ci --no-audit --no-fund --loglevel=error
+	touch $@
+
+$(WEB_BUILT): $(WEB_STAMP) $(WEB_SOURCES)
+	cd web && npm run --silent build
+else
+web:
+	@echo "npm not found: the browser client (web/) is not built; / serves the packet-counting page" \
+	  "and the browser tests skip. Install Node.js >= 20 with npm and run 'make web'."
+endif
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tracking tests scripts
@@ -29,4 +52,4 @@ bench: $(STAMP)
 	$(BIN)/python scripts/bench_ik.py
 
 clean:
-	rm -rf $(VENV) out build dist .pytest_cache
+	rm -rf $(VENV) out build dist .pytest_cache web/node_modules src/retarget/net/web_page

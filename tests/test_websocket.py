@@ -173,7 +173,10 @@ def test_page_at_root_points_at_the_stream_and_is_counted(bc: WebSocketBroadcast
     head, _, body = data.partition(b"\r\n\r\n")
     assert eof and head.startswith(b"HTTP/1.1 200 OK\r\n")
     assert b"Content-Type: text/html; charset=utf-8" in head.split(b"\r\n")
-    assert b'`ws://${location.host}` + "/fba"' in body and b"new WebSocket(url)" in body
+    if bc.page_built:  # the browser client (make web); tests/test_web_page.py checks it further
+        assert b'<meta name="retarget-stream" content="/fba">' in body and b'src="app.js"' in body
+    else:  # the packet-counting page
+        assert b'`ws://${location.host}` + "/fba"' in body and b"new WebSocket(url)" in body
     assert bc.stats.pages == 1 and bc.stats.opened == 0 and bc.stats.rejected_total == 0
     assert bc.page_url == f"http://127.0.0.1:{bc.address[1]}/"
 

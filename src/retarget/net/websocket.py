@@ -9,8 +9,11 @@ of them as one binary message per FBA packet (opaque bytes, see :mod:`retarget.n
 The server runs in the caller's frame loop, without a thread or asyncio: a non-blocking
 :mod:`selectors` loop moves the bytes, and one :class:`websockets.server.ServerProtocol` per
 connection does the handshake and the RFC 6455 framing (pings answered, close frames echoed,
-protocol errors closed with their code). ``GET /`` returns a small page that connects to the
-stream and counts its packets (``window.fbaStream``): a check that a browser receives it.
+protocol errors closed with their code). Plain HTTP ``GET`` requests of other paths are answered
+by a :class:`~retarget.net.page.WebSite`: ``/`` is the browser client (it decodes the stream and
+renders the avatar; it counts the packets in ``window.fbaStream``), ``/avatar.json`` the avatar
+it draws; other paths get ``404``. A response may take as long as the client keeps reading: a
+connection is dropped once nothing of it could be written for a second.
 
 Limits: a handshake request of at most 8 KiB (``431``), complete within ``handshake_timeout_s``; at
 most ``max_clients`` connections (``503``); at most ``max_queue`` writes waiting per client: a
@@ -27,8 +30,6 @@ in front for remote browsers. Not thread-safe: call one broadcaster from one thr
 from __future__ import annotations
 
 import email.utils
-import importlib.resources
-import json
 import logging
 import os
 import selectors
@@ -47,6 +48,7 @@ from websockets.server import ServerProtocol
 
 from retarget.net.defaults import DEFAULT_MAX_PACKET_BYTES
 from retarget.net.origins import check_origins, origin_allowed
+from retarget.net.page import HttpAnswer, WebSite
 from retarget.net.udp import StreamError, bare_host, check_listen_host
 
 logger = logging.getLogger(__name__)
@@ -69,9 +71,6 @@ _HTTP, _CONTROL, _DATA, _EOF = 0, 1, 2, 3
 _PROTOCOL_LOGGER = logging.getLogger(f"{__name__}.protocol")
 _PROTOCOL_LOGGER.setLevel(logging.WARNING)
 
-#: The page ``GET /`` returns; ``__PATH__`` becomes the stream's path (a JSON string).
-_PAGE_RESOURCE = "stream_page.html"
-
 
 @dataclass
 class BroadcastStats:
@@ -83,6 +82,7 @@ class BroadcastStats:
         rejected: reason -> connections refused before or during the handshake (see
             :data:`REJECT_REASONS`).
         pages: ``GET /`` requests answered with the stream's page.
+        files: other plain HTTP requests answered (the page's scripts, ``/avatar.json``).
         dropped_slow: clients dropped because their outgoing queue was full.
         protocol_errors: clients closed for a protocol error (close code 1002, 1007 or 1009).
         frames_sent: binary (packet) frames completely written to client sockets, per client.
@@ -94,6 +94,7 @@ class BroadcastStats:
     opened: int = 0
     rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(REJECT_REASONS, 0))
     pages: int = 0
+    files: int = 0
     dropped_slow: int = 0
     protocol_errors: int = 0
     frames_sent: int = 0
@@ -145,6 +146,9 @@ class WebSocketBroadcaster:
             or ``*`` for any.
         handshake_timeout_s: a connection must complete its handshake within this [s].
         clock: the time [s] handshake and closing deadlines are measured with (monotonic).
+        avatar_json: the avatar document served at ``/avatar.json`` for the browser client, or a
+            function making it on the first request (:func:`retarget.web_avatar.avatar_scene_json`);
+            ``None``: the shipped avatar's.
 
     Raises:
         StreamError: bad option or origin, non-loopback host without ``allow_remote``, or the
@@ -164,6 +168,7 @@ class WebSocketBroadcaster:
         allowed_origins: Collection[str] = (),
         handshake_timeout_s: float = 5.0,
         clock: Callable[[], float] = time.monotonic,
+        avatar_json: bytes | Callable[[], bytes] | None = None,
     ) -> None:
         check_listen_host(host, allow_remote=allow_remote)
         if max_clients < 1 or max_queue < 1 or max_message_bytes < 1 or handshake_timeout_s <= 0:
@@ -173,6 +178,11 @@ class WebSocketBroadcaster:
             )
         if not path.startswith("/") or path == "/" or any(c in path for c in " ?#\"'<>\\`\r\n"):
             raise StreamError(f"path must start with '/' and hold no space, quote, '?' or '#', got {path!r}")
+        self._site = WebSite(path, avatar_json=avatar_json)
+        if path in self._site.paths:
+            raise StreamError(
+                f"path {path!r} is taken by the browser client's files: {list(self._site.paths)}"
+            )
         self.allowed_origins = check_origins(allowed_origins)
         name = bare_host(host)
         listener = socket.socket(socket.AF_INET6 if ":" in name else socket.AF_INET, socket.SOCK_STREAM)
@@ -194,8 +204,6 @@ class WebSocketBroadcaster:
         self.handshake_timeout_s = handshake_timeout_s
         self.stats = BroadcastStats()
         self._clock = clock
-        page = importlib.resources.files("retarget.net").joinpath(_PAGE_RESOURCE).read_text(encoding="utf-8")
-        self._page = page.replace("__PATH__", json.dumps(path)).encode()
         self._selector = selectors.DefaultSelector()
         self._selector.register(listener, selectors.EVENT_READ, None)
         self._conns: list[_Client] = []
@@ -213,8 +221,13 @@ class WebSocketBroadcaster:
 
     @property
     def page_url(self) -> str:
-        """``http://host:port/``: the page that connects to the stream and counts its packets."""
+        """``http://host:port/``: the browser client (it decodes the stream and renders the avatar)."""
         return "http" + self.url[2 : -len(self.path)] + "/"
+
+    @property
+    def page_built(self) -> bool:
+        """Whether ``/`` serves the built browser client (else the small packet-counting page)."""
+        return self._site.built
 
     @property
     def clients(self) -> int:
@@ -404,11 +417,15 @@ class WebSocketBroadcaster:
         protocol = conn.protocol
         path = urllib.parse.urlsplit(request.path).path
         if path != self.path:
+            answer = self._site.answer(path)
+            if answer is None:
+                self._refuse(conn, 404, f"no WebSocket stream at this path; the stream is at {self.path}")
+                return
             if path == "/":
                 self.stats.pages += 1
-                self._answer(conn, _page_response(self._page))
             else:
-                self._refuse(conn, 404, f"no WebSocket stream at this path; the stream is at {self.path}")
+                self.stats.files += 1
+            self._answer(conn, _http_response(answer))
             return
         try:
             origin = request.headers.get("Origin")
@@ -493,6 +510,8 @@ class WebSocketBroadcaster:
                 return
             if kind != _HTTP:
                 self.stats.bytes_sent += n
+            if conn.draining and n:  # a long answer may take as long as the client keeps reading
+                conn.deadline = self._clock() + _LINGER_S
             conn.offset += n
             if conn.offset < len(data):
                 break
@@ -519,14 +538,16 @@ class WebSocketBroadcaster:
         conn.out.clear()
 
 
-def _page_response(page: bytes) -> Response:
+def _http_response(answer: HttpAnswer) -> Response:
     headers = Headers(
         [
             ("Date", email.utils.formatdate(usegmt=True)),
             ("Connection", "close"),
-            ("Content-Length", str(len(page))),
-            ("Content-Type", "text/html; charset=utf-8"),
+            ("Content-Length", str(len(answer.body))),
+            ("Content-Type", answer.content_type),
             ("Cache-Control", "no-store"),
+            *answer.headers,
         ]
     )
-    return Response(200, "OK", headers, page)
+    reason = {200: "OK", 500: "Internal Server Error"}.get(answer.status, "")
+    return Response(answer.status, reason, headers, answer.body)
