@@ -33,7 +33,16 @@ from retarget.fba import read_fba
 from retarget.fba.conversion import animation_to_poses
 from retarget.net import FbaEncoder, FbaFrame, FbaReceiver, FbaSender, animations_from_frames
 from retarget.net.arithmetic import BinaryEncoder
-from retarget.net.codec import _CONTEXTS, _MODELS, FLAG_BAP, FLAG_INTRA, INTRA_HEADER, MAGIC, VERSION, parse_header
+from retarget.net.codec import (
+    _CONTEXTS,
+    _MODELS,
+    FLAG_BAP,
+    FLAG_INTRA,
+    INTRA_HEADER,
+    MAGIC,
+    VERSION,
+    parse_header,
+)
 from retarget.net.frame import frames_from_animations
 from retarget.web_avatar import avatar_scene
 
@@ -218,16 +227,35 @@ def golden_dir(tmp_path_factory: pytest.TempPathFactory, shared_data: Path) -> P
     beg = read_fba(shared_data / "fba" / "xface" / "beg.fap")  # its mask changes
     disgust = read_fba(shared_data / "fba" / "xface" / "disgust.fap")
     greeting = list(
-        frames_from_animations(bap=read_fba(GESTURES / "greeting.bap"), fap=read_fba(GESTURES / "greeting.fap"))
+        frames_from_animations(
+            bap=read_fba(GESTURES / "greeting.bap"), fap=read_fba(GESTURES / "greeting.fap")
+        )
     )
     for q in (1, 8, 31):
-        _golden(path, f"comprendpas_bap_q{q}", _clean(_encode(list(frames_from_animations(bap=comprendpas)), quant_scale=q)), poses=True)
-        _golden(path, f"xface_beg_fap_q{q}", _clean(_encode(list(frames_from_animations(fap=beg)), quant_scale=q)), poses=True)
-        _golden(path, f"greeting_linked_q{q}", _clean(_encode(greeting, quant_scale=q, intra_interval=7 * q)), poses=True)
+        _golden(
+            path,
+            f"comprendpas_bap_q{q}",
+            _clean(_encode(list(frames_from_animations(bap=comprendpas)), quant_scale=q)),
+            poses=True,
+        )
+        _golden(
+            path,
+            f"xface_beg_fap_q{q}",
+            _clean(_encode(list(frames_from_animations(fap=beg)), quant_scale=q)),
+            poses=True,
+        )
+        _golden(
+            path,
+            f"greeting_linked_q{q}",
+            _clean(_encode(greeting, quant_scale=q, intra_interval=7 * q)),
+            poses=True,
+        )
     both = list(frames_from_animations(bap=comprendpas, fap=disgust))  # FAP ends first: sections change
     _golden(path, "comprendpas_and_disgust_q8", _clean(_encode(both, quant_scale=8)), poses=False)
     fap12 = _with_fap12(list(frames_from_animations(fap=beg)), rng)
-    _golden(path, "visemes_expressions_q8", _clean(_encode(fap12, quant_scale=8, intra_interval=25)), poses=True)
+    _golden(
+        path, "visemes_expressions_q8", _clean(_encode(fap12, quant_scale=8, intra_interval=25)), poses=True
+    )
     _golden(path, "impaired_q8", _impaired(greeting, rng), poses=True)
     (path / "contexts.json").write_text(json.dumps({"initial_probabilities": _CONTEXTS.initial()}))
     _write_kinematics(path, rng)
@@ -240,7 +268,11 @@ def _write_kinematics(path: Path, rng: random.Random) -> None:
         data = mujoco.MjData(avatar.model)
         poses = []
         for k in range(12):
-            qpos = avatar.rest_qpos if k == 0 else np.array([rng.uniform(a, b) for a, b in zip(lower, upper)])
+            qpos = (
+                avatar.rest_qpos
+                if k == 0
+                else np.array([rng.uniform(a, b) for a, b in zip(lower, upper, strict=True)])
+            )
             data.qpos[:] = qpos
             mujoco.mj_kinematics(avatar.model, data)
             poses.append({"qpos": qpos.tolist(), "xpos": data.xpos.tolist(), "xquat": data.xquat.tolist()})
@@ -260,7 +292,9 @@ def _run_node(golden_dir: Path) -> subprocess.CompletedProcess:
     )
 
 
-def test_the_javascript_decoder_gives_the_python_decoders_integers_counts_and_angles(golden_dir: Path) -> None:
+def test_the_javascript_decoder_gives_the_python_decoders_integers_counts_and_angles(
+    golden_dir: Path,
+) -> None:
     result = _run_node(golden_dir)
     assert result.returncode == 0, result.stdout[-6000:] + result.stderr[-2000:]
     report = json.loads((golden_dir / "js_report.json").read_text())

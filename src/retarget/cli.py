@@ -231,6 +231,31 @@ def _cmd_receive(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from retarget.serve import serve
+    from retarget.streaming import parse_address
+
+    def ready(ws) -> None:  # noqa: ANN001 - a WebSocketBroadcaster
+        page = ws.page_url if ws.page_built else f"{ws.page_url} (packet counter only: run 'make web')"
+        print(f"serving {', '.join(args.files)} on a loop: open {page} (stream {ws.url})", file=sys.stderr)
+
+    result = serve(
+        args.files,
+        parse_address(args.ws),
+        allow_remote=args.allow_remote,
+        allowed_origins=args.ws_allow_origin or (),
+        quant_scale=args.quant_scale,
+        intra_interval=args.intra_interval,
+        source_unit=args.source_unit,
+        loops=args.loops,
+        duration_s=args.duration,
+        on_ready=ready,
+    )
+    r = result
+    print(f"served {r.frames} frames ({r.loops} loops, {r.bytes} bytes) to {r.clients} clients")
+    return 0
+
+
 def _cmd_gestures(args: argparse.Namespace) -> int:
     from retarget.avatar import load_avatar
     from retarget.behaviours.gestures import builtin_gestures, load_gesture
@@ -413,6 +438,24 @@ def build_parser() -> argparse.ArgumentParser:
     receive.add_argument("--no-render", action="store_true", help="write no avatar.mp4")
     receive.add_argument("--png-dir", metavar="DIR", help="also write the frames as PNG files into DIR")
     receive.set_defaults(func=_cmd_receive)
+
+    serve = sub.add_parser("serve", help="stream .bap/.fap files on a loop to the browser page (--ws)")
+    serve.add_argument("files", nargs="+", metavar="FILE", help="one .bap and/or one .fap file")
+    serve.add_argument("--ws", default="127.0.0.1:8765", metavar="HOST:PORT", help="[default: %(default)s]")
+    serve.add_argument(
+        "--allow-remote", action="store_true", help="let --ws listen on a non-loopback address"
+    )
+    serve.add_argument(
+        "--ws-allow-origin", action="append", metavar="ORIGIN", help="as for send (repeatable)"
+    )
+    serve.add_argument(
+        "--quant-scale", type=int, default=DEFAULT_QUANT_SCALE, metavar="Q", help="[default: 8]"
+    )
+    serve.add_argument("--intra-interval", type=int, default=DEFAULT_INTRA_INTERVAL, metavar="N")
+    serve.add_argument("--loops", type=int, default=None, metavar="N", help="stop after N passes")
+    serve.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    _add_source_unit(serve)
+    serve.set_defaults(func=_cmd_serve)
 
     gestures = sub.add_parser("gestures", help="list the shipped gestures")
     gestures.set_defaults(func=_cmd_gestures)
