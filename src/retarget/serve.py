@@ -69,6 +69,7 @@ def serve(
     avatar: Avatar | None = None,
     clock: Callable[[], float] = time.monotonic,
     on_ready: Callable[[WebSocketBroadcaster], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> ServeResult:
     """Stream one ``.bap`` and/or one ``.fap`` file on a loop to WebSocket clients.
 
@@ -85,6 +86,8 @@ def serve(
         avatar: the avatar the page draws (default: the shipped one).
         clock: the time [s] frames are paced by (monotonic).
         on_ready: called with the broadcaster once it listens (e.g. to print its URL).
+        should_stop: asked before every frame; True ends the session (e.g. a
+            ``threading.Event().is_set`` of a caller running this in a thread).
 
     Raises:
         RetargetError: a file cannot be read, the files have no frames, or the address cannot
@@ -115,7 +118,7 @@ def serve(
             on_ready(broadcaster)
         while loops is None or sent < loops * len(frames):
             due = start + sent / fps
-            if duration_s is not None and due - start >= duration_s:
+            if (duration_s is not None and due - start >= duration_s) or (should_stop and should_stop()):
                 break
             while (wait := due - clock()) > 0:
                 if broadcaster.pump(min(wait, 0.05)):
