@@ -32,12 +32,13 @@ test: $(STAMP) web
 ifdef NPM
 web: $(WEB_BUILT)
 
+# A registry that cannot be reached leaves the client unbuilt (a warning); a build error fails.
 $(WEB_STAMP): web/package.json web/package-lock.json
-	cd web && npm ci --no-audit --no-fund --loglevel=error
-	touch $@
+	@cd web && npm ci --no-audit --no-fund --loglevel=error && touch node_modules/.installed \
+	  || echo "warning: npm ci failed in web/: the browser client is not built; the browser tests skip"
 
 $(WEB_BUILT): $(WEB_STAMP) $(WEB_SOURCES)
-	cd web && npm run --silent build
+	@if [ -f $(WEB_STAMP) ]; then cd web && npm run --silent build; fi
 else
 web:
 	@echo "npm not found: the browser client (web/) is not built; / serves the packet-counting page" \

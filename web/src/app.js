@@ -6,7 +6,10 @@
  * exception escape (an unexpected one is counted in `state().internalErrors` and shown).
  *
  * `window.retarget` is its API for tests and tools: `state()`, `recent()`, `highlight()`,
- * `project()`, `showOverlay()`, `timings()`.
+ * `project()`, `showOverlay()`, `timings()`. Page options (the query string): `camera=NAME` (a camera
+ * of the avatar), `scale=S` (render resolution relative to the window, 0.25-2; 0.5 on a slow
+ * software renderer), `overlay=0`, `bench=1` (render every animation frame, wait for the GPU,
+ * keep the timings).
  * @module app
  */
 
@@ -53,6 +56,8 @@ export class RetargetApp {
     this.avatarUrl = avatarUrl;
     this.cameraName = params.get("camera") ?? undefined;
     this.bench = params.get("bench") === "1";
+    const scale = Number(params.get("scale") ?? 1); // render resolution / canvas size (slow GPUs: 0.5)
+    this.renderScale = Number.isFinite(scale) && scale >= 0.25 && scale <= 2 ? scale : 1;
     if (params.get("overlay") === "0") overlay.hidden = true;
     this.renderer = null;
     this.rendererError = null;
@@ -129,7 +134,7 @@ export class RetargetApp {
     if (this.renderer === null) return;
     const width = Math.max(1, window.innerWidth);
     const height = Math.max(1, window.innerHeight);
-    this.renderer.setPixelRatio(window.devicePixelRatio || 1);
+    this.renderer.setPixelRatio((window.devicePixelRatio || 1) * this.renderScale);
     this.renderer.setSize(width, height, false);
     if (this.view !== null) {
       this.view.camera.aspect = width / height;
