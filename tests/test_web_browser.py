@@ -136,7 +136,8 @@ def test_the_page_decodes_retarget_send_and_matches_the_python_receiver(
         deadline = time.monotonic() + PAGE_WAIT_S
         while "waiting up to" not in lines.get(timeout=max(0.1, deadline - time.monotonic())):
             pass  # `send` listens and waits for its first WebSocket client
-        session = chromium.open(f"http://127.0.0.1:{ws_port}/")
+        # a quarter of the resolution: SwiftShader would take the CPU the sender needs (2 cores here)
+        session = chromium.open(f"http://127.0.0.1:{ws_port}/?scale=0.25")
         while sender.poll() is None or udp.buffered():
             frames += udp.poll(0.05)
             assert time.monotonic() < deadline + 60, "retarget send did not finish"
@@ -178,6 +179,8 @@ def test_the_page_decodes_retarget_send_and_matches_the_python_receiver(
     )
     assert problems == []
     assert page["internalErrors"] == 0 and page["stats"]["droppedTotal"] == 0
+    for shown in ("fps", "kbit/s", "lost 0", "dropped 0", "latency", "render"):  # the overlay's line
+        assert shown in page["overlay"]["stats"], page["overlay"]
     assert len(frames) == sent  # the Python receiver got every UDP packet
     assert decoded_fraction >= 0.95
     assert compared >= 0.95 * sent
@@ -419,3 +422,20 @@ def test_bad_input_gives_a_clear_status_and_the_page_reconnects(chromium: Chromi
     assert all(
         entry["source"] in ("network", "rendering", "other") for entry in log if entry["level"] == "error"
     ), log
+
+
+def test_bench_web_prints_its_table() -> None:
+    result = subprocess.run(
+        [sys.executable, str(REPO / "scripts" / "bench_web.py"), "--seconds", "1", "--sizes", "320x240"]
+        + ["--scales", "1"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "MUJOCO_GL": "egl"},
+        timeout=120,
+        check=False,
+        cwd=REPO,
+    )
+    assert result.returncode == 0, result.stderr
+    row = next(line for line in result.stdout.splitlines() if line.startswith("| 320x240 | 1 |"))
+    decoded = int(row.split("|")[3])
+    assert decoded >= 10 and "page problem" not in result.stdout  # 1 s of a 25 fps stream
