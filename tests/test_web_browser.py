@@ -413,7 +413,8 @@ def test_bad_input_gives_a_clear_status_and_the_page_reconnects(chromium: Chromi
     assert broken["status"]["level"] == "error" and version["status"]["level"] == "error"
     assert "this page reads version 1" in version["status"]["text"]
     assert live["avatar"]["name"] == "retarget_avatar" and live["reconnects"] >= 4
-    assert live["avatar"]["bodies"] == small.model.nbody
+    assert live["avatar"]["bodies"] == small.model.nbody and live["avatar"]["skipped"] == []
+    assert live["avatar"]["geoms"] == int(np.sum(small.model.geom_group <= 2))  # every visible geom drawn
     assert np.abs(head_page - head_mujoco).max() < 0.005, (head_page, head_mujoco)
     for state in statuses:
         assert state["internalErrors"] == 0

@@ -364,7 +364,7 @@ export class RetargetApp {
       status: this.status(now),
       connection: this.connection,
       reconnects: this.reconnects,
-      avatar: this.avatar === null ? null : { name: this.avatar.name, bodies: this.avatar.bodies.length, geoms: this.view.meshes.size, skipped: this.view.skipped },
+      avatar: this.avatar === null ? null : { name: this.avatar.name, bodies: this.avatar.bodies.length, geoms: this.view.drawn, skipped: this.view.skipped },
       frame: frame === null ? null : { seq: frame.seq, streamId: frame.streamId, timestampMs: frame.timestampMs, intra: frame.intra },
       qpos,
       stats: { ...st, dropped: { ...st.dropped }, droppedTotal: droppedTotal(st) },

@@ -55,6 +55,7 @@ export class AvatarView {
       return group;
     });
     this.meshes = new Map();
+    this.drawn = 0;
     this.skipped = [];
     for (const geom of avatar.geoms) {
       if (!VISIBLE_GROUPS.has(geom.group)) continue;
@@ -70,6 +71,7 @@ export class AvatarView {
       mesh.quaternion.copy(quaternion(geom.quat));
       mesh.name = geom.name;
       this.bodies[geom.body].add(mesh);
+      this.drawn += 1;
       if (geom.name) this.meshes.set(geom.name, mesh);
     }
     const cameras = avatar.cameras;

@@ -34,7 +34,6 @@ AVATAR_PATH = "/avatar.json"
 #: What the built ``index.html`` holds where the stream's path goes.
 STREAM_PATH_MARK = "__STREAM_PATH__"
 _FALLBACK_PAGE = "stream_page.html"
-_MAX_FILE_BYTES = 8 << 20
 _CONTENT_TYPES = {
     ".html": "text/html; charset=utf-8",
     ".js": "text/javascript; charset=utf-8",
@@ -115,7 +114,7 @@ class WebSite:
                 suffix = "." + item.name.rpartition(".")[2]
                 if not item.is_file() or item.name.startswith(".") or suffix not in _CONTENT_TYPES:
                     continue
-                body = item.read_bytes()[:_MAX_FILE_BYTES]
+                body = item.read_bytes()
                 path = "/" if item.name == "index.html" else "/" + item.name
                 if path == "/":
                     body = body.replace(STREAM_PATH_MARK.encode(), html.escape(stream_path).encode())
