@@ -9,7 +9,7 @@ the decode time per packet (receiver, arithmetic decoder, pose), the render time
 (forward kinematics, three.js, SwiftShader), their medians and p90s, and whether the two together
 fit a 25 fps stream's 40 ms. Needs ``chromium`` and the built client (``make web``).
 
-    python scripts/bench_web.py [--seconds 10] [--sizes 640x480 1280x720] [--scales 1 0.5] [FILES]
+    python scripts/bench_web.py [--seconds 10] [--sizes 640x480 1280x720] [--scales 1 0.5 auto] [FILES]
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+
+import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))  # the tests' DevTools driver
@@ -41,13 +43,20 @@ def _size(text: str) -> tuple[int, int]:
     return width, height
 
 
+def _summary(values: list[float]) -> dict[str, float]:
+    return {"median": float(np.median(values)), "p90": float(np.percentile(values, 90))}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("files", nargs="*", type=Path, help="a .bap and/or .fap file (default: greeting)")
     parser.add_argument("--seconds", type=float, default=10.0, help="measuring time per size [s]")
     parser.add_argument("--sizes", nargs="+", type=_size, default=[(640, 480), (1280, 720)], help="WxH")
     parser.add_argument(
-        "--scales", nargs="+", type=float, default=[1.0, 0.5], help="the page's ?scale= options"
+        "--scales",
+        nargs="+",
+        default=["1", "0.5", "auto"],
+        help="the page's ?scale= options (auto: its default)",
     )
     args = parser.parse_args()
     if CHROMIUM is None:
@@ -74,7 +83,7 @@ def main() -> int:
             renderer = None
             for size, scale in ((size, scale) for size in args.sizes for scale in args.scales):
                 browser.size = size
-                session = browser.open(url + f"?bench=1&overlay=0&scale={scale:g}")
+                session = browser.open(url + f"?bench=1&overlay=0&scale={scale}")
                 browser.wait_for(session, "window.retarget?.state().rendered > 0", "a first render")
                 if renderer is None:
                     renderer = browser.evaluate(
@@ -83,14 +92,23 @@ def main() -> int:
                         " const i = gl.getExtension('WEBGL_debug_renderer_info');"
                         " return gl.getParameter(i ? i.UNMASKED_RENDERER_WEBGL : gl.RENDERER); })()",
                     )
+                if scale == "auto":
+                    time.sleep(3.0)  # let it settle on a resolution
                 before = browser.evaluate(session, "window.retarget.state()")
+                skip = browser.evaluate(session, "window.retarget.timings()")
                 time.sleep(args.seconds)
                 state = browser.evaluate(session, "window.retarget.state()")
-                timings = browser.evaluate(session, "window.retarget.timings()")
+                every = browser.evaluate(session, "window.retarget.timings()")
+                timings = {  # only the measuring window's (the page keeps the last 5000)
+                    kind: _summary(every[f"{kind}Ms"][len(skip[f"{kind}Ms"]) :])
+                    for kind in ("decode", "render")
+                }
                 problems = browser.problems(session)
                 browser.close_tab(session)
                 rendered = state["rendered"] - before["rendered"]
                 decoded = state["stats"]["decoded"] - before["stats"]["decoded"]
+                if scale == "auto":
+                    scale = f"auto ({state['renderScale']:.2g})"
                 rows.append((size, scale, decoded, rendered / args.seconds, timings, problems))
         finally:
             browser.close()
@@ -110,7 +128,7 @@ def main() -> int:
             "yes" if total[1] <= FRAME_BUDGET_MS else ("median only" if total[0] <= FRAME_BUDGET_MS else "no")
         )
         print(
-            f"| {width}x{height} | {scale:g} | {decoded} | {d['median']:.2f} / {d['p90']:.2f} "
+            f"| {width}x{height} | {scale} | {decoded} | {d['median']:.2f} / {d['p90']:.2f} "
             f"| {r['median']:.1f} / {r['p90']:.1f} | {total[0]:.1f} / {total[1]:.1f} | {fps:.1f} | {fits} |"
         )
         for problem in problems:

@@ -239,7 +239,7 @@ def test_a_raised_arm_in_the_page_is_where_mujoco_draws_it(
     chromium: Chromium, served: tuple[str, np.ndarray], tmp_path: Path
 ) -> None:
     url, qpos = served
-    session = chromium.open(url)
+    session = chromium.open(url + "?scale=1")  # full resolution, as MuJoCo renders
     chromium.wait_for(
         session, "window.retarget?.state().frame !== null && window.retarget.state().rendered > 0", "a frame"
     )

@@ -7,9 +7,9 @@
  *
  * `window.retarget` is its API for tests and tools: `state()`, `recent()`, `highlight()`,
  * `project()`, `showOverlay()`, `timings()`. Page options (the query string): `camera=NAME` (a camera
- * of the avatar), `scale=S` (render resolution relative to the window, 0.25-2; 0.5 on a slow
- * software renderer), `overlay=0`, `bench=1` (render every animation frame, wait for the GPU,
- * keep the timings).
+ * of the avatar), `scale=S` (render resolution relative to the window, 0.25-2; default: 1,
+ * lowered towards 0.5 while frames cost more than a 25 fps stream allows), `overlay=0`, `bench=1`
+ * (render every animation frame, wait for the GPU, keep the timings).
  * @module app
  */
 
@@ -31,6 +31,12 @@ const RECENT_FRAMES = 1000;
 const PENDING_FRAMES = 256;
 const TIMINGS_KEPT = 5000;
 const OVERLAY_EVERY_MS = 250;
+/** Auto scale: a frame may cost this much [ms] (25 fps, less the decoding) ... */
+const AUTO_BUDGET_MS = 36;
+/** ... measured (waiting for the GPU) on every this many renders, the median of this many. */
+const AUTO_EVERY = 8;
+const AUTO_SAMPLES = 5;
+const AUTO_MIN_SCALE = 0.5;
 
 const nowS = () => performance.now() / 1e3;
 
@@ -56,8 +62,12 @@ export class RetargetApp {
     this.avatarUrl = avatarUrl;
     this.cameraName = params.get("camera") ?? undefined;
     this.bench = params.get("bench") === "1";
-    const scale = Number(params.get("scale") ?? 1); // render resolution / canvas size (slow GPUs: 0.5)
-    this.renderScale = Number.isFinite(scale) && scale >= 0.25 && scale <= 2 ? scale : 1;
+    // render resolution / window size: given, or "auto" (the default): from 1 down to 0.5 while
+    // a frame costs more than a 25 fps stream allows (a software renderer such as SwiftShader)
+    const scale = Number(params.get("scale"));
+    this.autoScale = !(Number.isFinite(scale) && scale >= 0.25 && scale <= 2);
+    this.renderScale = this.autoScale ? 1 : scale;
+    this.autoSamples = [];
     if (params.get("overlay") === "0") overlay.hidden = true;
     this.renderer = null;
     this.rendererError = null;
@@ -290,10 +300,13 @@ export class RetargetApp {
       const t0 = performance.now();
       this.view.update(forwardKinematics(this.avatar, this.pose.shown()));
       this.renderer.render(this.view.scene, this.view.camera);
-      if (this.bench) {
+      const measure = this.bench || (this.autoScale && this.rendered % AUTO_EVERY === 0);
+      if (measure) {
         const gl = this.renderer.getContext();
         gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4)); // wait for the GPU
-        this.keep(this.renderMs, performance.now() - t0);
+        const ms = performance.now() - t0;
+        if (this.bench) this.keep(this.renderMs, ms);
+        if (this.autoScale) this.adaptScale(ms);
       }
       this.renderRate.add(now);
       this.rendered += 1;
@@ -302,6 +315,18 @@ export class RetargetApp {
     if (performance.now() - this.overlayAt >= OVERLAY_EVERY_MS) {
       this.overlayAt = performance.now();
       this.showOverlayText(now);
+    }
+  }
+
+  /** Auto scale: lower the render resolution while the median measured frame is over budget. */
+  adaptScale(ms) {
+    this.autoSamples.push(ms);
+    if (this.autoSamples.length < AUTO_SAMPLES) return;
+    const median = quantile(this.autoSamples, 0.5);
+    this.autoSamples = [];
+    if (median > AUTO_BUDGET_MS && this.renderScale > AUTO_MIN_SCALE) {
+      this.renderScale = Math.max(AUTO_MIN_SCALE, this.renderScale * Math.SQRT1_2);
+      this.resize();
     }
   }
 
@@ -349,7 +374,8 @@ export class RetargetApp {
     stats.textContent =
       `${this.frameRate.rate(now).toFixed(1)} fps · ${((this.byteRate.sizeRate(now) * 8) / 1e3).toFixed(2)} kbit/s · ` +
       `lost ${st.lost} · dropped ${droppedTotal(st)} · latency ${ms(latency.median)} ms (p90 ${ms(latency.p90)}) · ` +
-      `render ${this.renderRate.rate(now).toFixed(0)} fps`;
+      `render ${this.renderRate.rate(now).toFixed(0)} fps` +
+      (this.renderScale === 1 ? "" : ` at ${(100 * this.renderScale).toFixed(0)} % resolution`);
   }
 
   /** @returns {object} what the page knows now (see the module docstring). */
@@ -372,6 +398,7 @@ export class RetargetApp {
       kbps: (this.byteRate.sizeRate(now) * 8) / 1e3,
       latencyMs: this.latency.summary(),
       rendered: this.rendered,
+      renderScale: this.renderScale,
       internalErrors: this.internalErrors,
       overlay: { status: this.elements.status.textContent, stats: this.elements.stats.textContent },
     };
