@@ -5,7 +5,15 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench clean web
+
+# The browser client (web/: three.js from npm, bundled by esbuild) is built into the package, so
+# the wheel carries it. Without npm the Python side works as before: `/` serves a small page that
+# only counts packets, and the browser tests skip with a reason.
+WEB_BUILT := src/retarget/net/web_page/index.html
+WEB_STAMP := web/node_modules/.installed
+WEB_SOURCES := $(wildcard web/src/*) web/build.mjs src/retarget/fba/data/baps.csv src/retarget/fba/data/faps.csv
+NPM := $(shell command -v npm 2>/dev/null)
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -20,11 +28,27 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-demo: $(STAMP)
+demo: $(STAMP) web
 	$(BIN)/retarget demo --out out/demo
 
-test: $(STAMP)
+test: $(STAMP) web
 	$(BIN)/python -m pytest -q
+
+ifdef NPM
+web: $(WEB_BUILT)
+
+# A registry that cannot be reached leaves the client unbuilt (a warning); a build error fails.
+$(WEB_STAMP): web/package.json web/package-lock.json
+	@cd web && npm ci --no-audit --no-fund --loglevel=error && touch node_modules/.installed \
+	  || echo "warning: npm ci failed in web/: the browser client is not built; the browser tests skip"
+
+$(WEB_BUILT): $(WEB_STAMP) $(WEB_SOURCES)
+	@if [ -f $(WEB_STAMP) ]; then cd web && npm run --silent build; fi
+else
+web:
+	@echo "npm not found: the browser client (web/) is not built; / serves the packet-counting page" \
+	  "and the browser tests skip. Install Node.js >= 20 with npm and run 'make web'."
+endif
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tracking tests scripts
@@ -34,4 +58,4 @@ bench: $(STAMP)
 	$(BIN)/python scripts/bench_ik.py
 
 clean:
-	rm -rf $(VENV) out build dist .pytest_cache
+	rm -rf $(VENV) out build dist .pytest_cache web/node_modules src/retarget/net/web_page
