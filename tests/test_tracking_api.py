@@ -10,8 +10,12 @@ import numpy as np
 import pytest
 
 import tracking
-from tracking import Observation, TargetState, Tracker, draw_overlay
+from tracking import Observation, TargetState, Tracker, TrackerConfig, draw_overlay
 from tracking.scene2d import HeadSpec, LimbSpec, render_scene
+
+# Scenes of skin-coloured ellipses: no face a detector would find. The paper's mode (fixed cloud,
+# colour-only initialisation) is the machinery under test.
+PAPER = TrackerConfig.paper()
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -27,7 +31,7 @@ def scene(t: int = 0) -> np.ndarray:
 
 
 def test_overlay_draws_on_a_copy() -> None:
-    tracker = Tracker()
+    tracker = Tracker(PAPER)
     for t in range(3):
         image = scene(t)
         obs = tracker.process(image, t / 30)
@@ -49,7 +53,7 @@ def test_overlay_of_a_not_found_frame() -> None:
 
 
 def test_observation_is_frozen_plain_data() -> None:
-    obs = Tracker().process(scene(), 0.0)
+    obs = Tracker(PAPER).process(scene(), 0.0)
     with pytest.raises(AttributeError):
         obs.turn_deg = 1.0  # type: ignore[misc]
     assert obs.right_hand.state is TargetState.TRACKED
@@ -59,7 +63,7 @@ def test_observation_is_frozen_plain_data() -> None:
 
 
 def test_reset_starts_over() -> None:
-    tracker = Tracker()
+    tracker = Tracker(PAPER)
     tracker.process(scene(), 0.0)
     tracker.reset()
     obs = tracker.process(np.zeros((480, 640, 3), np.uint8), 0.0)

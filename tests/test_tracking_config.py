@@ -9,21 +9,32 @@ import pytest
 from tracking import ConfigError, InitConfig, MotionConfig, TrackerConfig
 
 
-def test_defaults_are_the_paper_mode() -> None:
+def test_defaults_learn_the_skin_from_the_face() -> None:
     config = TrackerConfig()
-    assert not config.adaptive_skin
+    assert config.skin.mode == "auto"
+    assert TrackerConfig.paper().skin.mode == "fixed"
     assert config.features.use_harris
     assert 0 < config.head_motion.pullback < 1
 
 
 def test_from_toml(tmp_path: Path) -> None:
     path = tmp_path / "tracker.toml"
-    path.write_text("adaptive_skin = true\n[skin]\ncr_min = 135\n[head_motion]\npullback = 0.9\n")
+    path.write_text(
+        '[skin]\nmode = "adaptive"\ncr_min = 135\n[head_motion]\npullback = 0.9\n[face]\nsearch_every = 4\n'
+    )
     config = TrackerConfig.from_toml(path)
     assert config.skin.cr_min == 135
     assert config.skin.cr_max == 160  # untouched keys keep their defaults
     assert config.head_motion.pullback == 0.9
-    assert config.adaptive_skin
+    assert config.skin.mode == "adaptive"
+    assert config.face.search_every == 4
+
+
+def test_unknown_skin_mode_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "tracker.toml"
+    path.write_text('[skin]\nmode = "learned"\n')
+    with pytest.raises(ConfigError, match=r"skin.mode must be one of \['fixed', 'adaptive', 'auto'\]"):
+        TrackerConfig.from_toml(path)
 
 
 def test_the_papers_equation_1_nick_from_toml(tmp_path: Path) -> None:

@@ -5,13 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tracking import FrameError, TargetState, Tracker, TrackerStatus
+from tracking import FrameError, TargetState, Tracker, TrackerConfig, TrackerStatus
 from tracking.scene2d import HeadSpec, LimbSpec, render_scene
+
+# Scenes of skin-coloured ellipses: no face a detector would find. The paper's mode (fixed cloud,
+# colour-only initialisation) is the machinery under test.
+PAPER = TrackerConfig.paper()
 
 
 @pytest.fixture()
 def tracker() -> Tracker:
-    return Tracker()
+    return Tracker(PAPER)
 
 
 def test_empty_frame_raises(tracker: Tracker) -> None:
@@ -63,7 +67,7 @@ def test_huge_frame_is_tracked() -> None:
         left=LimbSpec((2900, 2050), axes=(110, 140)),
         noise=0.0,
     )
-    obs = Tracker().process(frame, 0.0)
+    obs = Tracker(PAPER).process(frame, 0.0)
     assert obs.status is TrackerStatus.TRACKING
     assert abs(obs.right_hand.point_px[0] - 1100) < 10
     assert abs(obs.left_hand.point_px[1] - 2050) < 10

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -37,7 +38,7 @@ def run(
     config: TrackerConfig | None = None,
 ):
     """Track a head whose texture shifts, compresses vertically or whose outline moves (sine)."""
-    tracker = Tracker(config)
+    tracker = Tracker(config or PAPER)
     shifts, rows = [], []
     for t in range(frames):
         s = math.sin(2 * math.pi * t / PERIOD_FRAMES)
@@ -50,7 +51,9 @@ def run(
     return np.diff(np.asarray(shifts), axis=0), np.asarray(rows)[1:]
 
 
-PAPER_NICK = TrackerConfig(head_motion=HeadMotionConfig(nick_cue="relative_motion"))
+# Scenes of skin-coloured ellipses: no face a detector would find; the paper's mode tracks them.
+PAPER = TrackerConfig.paper()
+PAPER_NICK = dataclasses.replace(PAPER, head_motion=HeadMotionConfig(nick_cue="relative_motion"))
 
 
 def test_turn_follows_texture_motion_not_translation() -> None:
@@ -164,7 +167,7 @@ def test_invalid_config(kwargs: dict, message: str) -> None:
 
 
 def test_fixed_paper_gamma_in_the_tracker() -> None:
-    config = TrackerConfig(head_motion=HeadMotionConfig(gamma_deg_per_px=0.5))
+    config = dataclasses.replace(PAPER, head_motion=HeadMotionConfig(gamma_deg_per_px=0.5))
     tracker = Tracker(config)
     for t in range(PERIOD_FRAMES // 4):  # the texture moves right: turn grows
         shift = (AMPLITUDE_PX * math.sin(2 * math.pi * t / PERIOD_FRAMES), 0.0)

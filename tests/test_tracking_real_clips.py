@@ -39,6 +39,7 @@ STATIONARY_MAX_STD_DEG = 2.0
 NO_FACE_MAX_FRAMES = 5  # no_face: frames with an invented person
 MAX_HEAD_JUMP_PX = 40.0  # Wolfgang: face centre moves at most this far between frames
 MIN_HEAD_TRACKED_FRACTION = 0.95
+FACE_FOUND_FRAMES = 2  # the face detector sees the face on frame 0 and confirms it on frame 1
 
 
 def track_clip(
@@ -106,9 +107,12 @@ def test_comprendpas_decodes_to_the_end(shared_data: Path) -> None:
 
 
 def test_comprendpas_both_hands_tracked(shared_data: Path, tmp_path: Path) -> None:
+    """Both hands known on nearly every frame once the face is found. The hanging arms of the first
+    and last frames leave the picture at their hand end: OCCLUDED (the frame's edge hides the hand),
+    measured at the arm's visible end."""
     observations, frames = clip(shared_data, "comprendpas.mpg")
     for side in ("right", "left"):
-        tracked = np.mean([o.hand(side).state is TargetState.TRACKED for o in observations])
+        tracked = np.mean([o.hand(side).is_known for o in observations[FACE_FOUND_FRAMES:]])
         if tracked < MIN_TRACKED_FRACTION:
             folder = save_evidence(tmp_path, "comprendpas", frames)
             pytest.fail(f"{side} hand tracked on {tracked:.0%} of frames; see {folder}")
@@ -116,7 +120,7 @@ def test_comprendpas_both_hands_tracked(shared_data: Path, tmp_path: Path) -> No
 
 def test_comprendpas_hands_never_swap(shared_data: Path, tmp_path: Path) -> None:
     observations, frames = clip(shared_data, "comprendpas.mpg")
-    for obs in observations:
+    for obs in observations[FACE_FOUND_FRAMES:]:
         (rx, _), (lx, _) = obs.right_hand.point_px, obs.left_hand.point_px
         hx = obs.head.face_center_px[0]
         if not rx < hx < lx:  # the hands never cross in this clip: R stays on the image left
@@ -135,9 +139,9 @@ def test_comprendpas_raised_arm_matches_bap(shared_data: Path) -> None:
         abd = np.abs(np.array([bap[i][abduction_id] for i in range(n)])) / BAP_UNITS_PER_DEG
         return (flex - flex[0]) + (abd - abd[0])
 
-    raise_l, raise_r = shoulder_raise(32, 34), shoulder_raise(33, 35)
-    rise_r = -np.array([o.right_hand.point_px[1] for o in observations[:n]])
-    rise_l = -np.array([o.left_hand.point_px[1] for o in observations[:n]])
+    raise_l, raise_r = shoulder_raise(32, 34)[FACE_FOUND_FRAMES:], shoulder_raise(33, 35)[FACE_FOUND_FRAMES:]
+    rise_r = -np.array([o.right_hand.point_px[1] for o in observations[FACE_FOUND_FRAMES:n]])
+    rise_l = -np.array([o.left_hand.point_px[1] for o in observations[FACE_FOUND_FRAMES:n]])
     assert np.all(np.isfinite(rise_r)) and np.all(np.isfinite(rise_l))
     assert corr(rise_r, raise_r) >= MIN_OWN_ARM_CORR
     assert corr(rise_l, raise_l) >= MIN_OWN_ARM_CORR

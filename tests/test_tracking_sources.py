@@ -11,12 +11,16 @@ import pytest
 from tracking import (
     CameraSource,
     ImageFolderSource,
+    TrackerConfig,
     VideoFileSource,
     VideoSourceError,
     open_source,
     track_video,
 )
 from tracking.scene2d import HeadSpec, LimbSpec, render_scene
+
+# Scenes of skin-coloured ellipses: no face a detector would find; the paper's mode tracks them.
+PAPER = TrackerConfig.paper()
 
 
 def write_images(folder: Path, count: int, size: tuple[int, int] = (320, 240)) -> None:
@@ -65,7 +69,7 @@ def test_image_folder_in_natural_order(tmp_path: Path) -> None:
 
 def test_image_folder_tracks(tmp_path: Path) -> None:
     write_images(tmp_path / "seq", 6)
-    observations = track_video(tmp_path / "seq", tracks_csv=tmp_path / "tracks.csv")
+    observations = track_video(tmp_path / "seq", config=PAPER, tracks_csv=tmp_path / "tracks.csv")
     assert len(observations) == 6
     assert all(o.found for o in observations)
     assert observations[-1].right_hand.point_px[0] == pytest.approx(105, abs=2)

@@ -25,6 +25,10 @@ from tracking import (
 )
 from tracking.scene2d import HeadSpec, LimbSpec, render_scene
 
+# Scenes of skin-coloured ellipses: no face a detector would find. The paper's mode (fixed cloud,
+# colour-only initialisation) is the machinery under test.
+PAPER = TrackerConfig.paper()
+
 SIZE = (640, 480)
 FPS = 30.0
 MEDIAN_ERROR_PX = 3.0
@@ -39,7 +43,7 @@ Scene = Callable[[int], tuple[np.ndarray, Truth]]
 
 def run(scene: Scene, frames: int, tmp_path: Path | None = None) -> list[tuple[Observation, Truth]]:
     """Track ``frames`` frames of a scene; keep the last annotated frame in tmp_path for failures."""
-    tracker = Tracker()
+    tracker = Tracker(PAPER)
     out = []
     for t in range(frames):
         image, truth = scene(t)
@@ -270,13 +274,3 @@ def test_a_hand_that_leaves_is_predicted_then_lost_then_reacquired() -> None:
     for obs, truth in results[41:]:
         assert obs.right_hand.state is TargetState.TRACKED
         assert math.dist(obs.right_hand.point_px, truth["right"]) <= MEDIAN_ERROR_PX
-
-
-def test_adaptive_skin_mode_tracks_as_well() -> None:
-    tracker = Tracker(TrackerConfig(adaptive_skin=True))
-    for t in range(30):
-        image, truth = wandering(t)
-        obs = tracker.process(image, t / FPS)
-    for side in ("right", "left"):
-        assert obs.hand(side).state is TargetState.TRACKED
-        assert math.dist(obs.hand(side).point_px, truth[side]) <= MEDIAN_ERROR_PX

@@ -91,6 +91,11 @@ class TrackerConfig:
     scene_motion: MotionModelConfig = field(default_factory=MotionModelConfig)
 
     @classmethod
+    def paper(cls) -> TrackerConfig:
+        """The paper's mode: the fixed U,V cloud and colour-only initialisation (no face detector)."""
+        return cls(skin=SkinConfig(mode="fixed"))
+
+    @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> TrackerConfig:
         """Build from nested mappings (e.g. a parsed TOML document)."""
         sections = {f.name: f for f in dataclasses.fields(cls)}

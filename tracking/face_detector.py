@@ -34,7 +34,7 @@ import numpy.typing as npt
 from tracking.box import Box
 from tracking.exceptions import ConfigError, TrackingError
 
-__all__ = ["FaceConfig", "FaceDetection", "FaceDetector"]
+__all__ = ["FACE_CENTRE_BELOW", "FaceConfig", "FaceDetection", "FaceDetector", "face_centre"]
 
 logger = logging.getLogger(__name__)
 
@@ -118,6 +118,18 @@ class FaceDetection:
     weight: float
     profile: bool = False
     scan_min_px: float = 0.0
+
+
+FACE_CENTRE_BELOW = 0.08
+"""The face's centre lies this many box widths below the centre of the frontal cascade's box: the
+box reaches from the brows to below the mouth. Measured against MediaPipe's face-mesh centre: 0.06 to
+0.11 (median per clip) on eight shared clips, 0.07 on the 26 HaGRID photos it finds [-]."""
+
+
+def face_centre(face: "FaceDetection") -> tuple[float, float]:
+    """The centre of a detected face [px] (:data:`FACE_CENTRE_BELOW`)."""
+    cx, cy = face.box.center
+    return (cx, cy + FACE_CENTRE_BELOW * face.box.width)
 
 
 @functools.lru_cache(maxsize=4)

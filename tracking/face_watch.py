@@ -28,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 
 from tracking.box import Box
-from tracking.face_detector import FaceConfig, FaceDetection, FaceDetector
+from tracking.face_detector import FaceConfig, FaceDetection, FaceDetector, face_centre
 from tracking.observation import FaceStatus
 from tracking.skin_model import (
     LearnedSkin,
@@ -202,7 +202,7 @@ class FaceWatch:
         if self._since_confirm < self.config.confirm_every:
             return None
         self._since_confirm = 0
-        width = max(self.face_width_px, float(head_box.width), 1.0)
+        width = max(self.face_width_px, 1.0)
         roi = head_box.union(Box.from_center(*head_point, width, width)).expanded(CONFIRM_REACH * width)
         faces = self.detector.detect(
             frame_bgr,
@@ -227,7 +227,7 @@ class FaceWatch:
 
     def off_centre(self, face: FaceDetection, head_point: tuple[float, float]) -> bool:
         """True when a confirmed face lies so far from the head point that the head must move there."""
-        return math.dist(face.box.center, head_point) > self.config.recenter * max(face.box.width, 1)
+        return math.dist(face_centre(face), head_point) > self.config.recenter * max(face.box.width, 1)
 
     def rate(self, box: Box, frame_bgr: npt.NDArray[np.uint8]) -> FaceStatus:
         """What a user should know about a face: OK, too small, too dark or partly out of view."""

@@ -80,10 +80,17 @@ class HandTracks:
 
     def __init__(self, config: TrackerConfig) -> None:
         self.config = config
-        # the adaptive modes report an arm that leaves the frame at its hand end as unseen (the hand
-        # is out of view); the paper's mode reports the arm's visible end
-        self._cut_is_unseen = config.skin.mode != "fixed"
+        # an arm that leaves the frame at its hand end: the adaptive modes report its visible end as
+        # OCCLUDED (the hand is behind the frame's edge), the paper's mode as TRACKED
+        self._cut_state = TargetState.OCCLUDED if config.skin.mode != "fixed" else TargetState.TRACKED
+        self.skin_head_width_px = 0.0
         self.reset()
+
+    def head_width(self, head: Track) -> float:
+        """The head width the hand rules are scaled by [px]: the width of the head's skin region
+        (the paper's head box) when the tracker gives one (its head box then comes from the face
+        detector), else the head box's."""
+        return self.skin_head_width_px if self.skin_head_width_px > 0 else float(head.box.width)
 
     def reset(self) -> None:
         """Both hands LOST."""
@@ -132,9 +139,9 @@ class HandTracks:
         if region.is_empty:
             return None
         part = self._hand_part(region, head, side, predicted=False)
-        if part.cut and self._cut_is_unseen:
-            return None
         self.tracks[side].start(part.point, part.box, region.box, part.area_px)
+        if part.cut:
+            self.tracks[side].state = self._cut_state
         self.reported[side] = part.point
         self.roots[side] = part.root
         self.region_areas[side] = region.area_px
@@ -196,17 +203,14 @@ class HandTracks:
         if region.is_empty:
             return None
         part = self._hand_part(region, head, side)
-        if part.cut and self._cut_is_unseen:
-            self._update_unseen(side)
-            return region
         track = self.tracks[side]
         reach = 2.0 * blob_map.factor
         if track.state is TargetState.OCCLUDED:  # coming off the face: the wrist may be dark
-            reach = max(reach, TOUCH_REACH * self.config.motion.hand_length * head.box.width)
+            reach = max(reach, TOUCH_REACH * self.config.motion.hand_length * self.head_width(head))
         if head_label and self._touches(blob_map, part.box, head_label, reach):
             regions = self._update_on_face(frame, blob_map, side, [blob.label, head_label], head, skin)
             return regions[0] if regions else region
-        self._measure(side, part, region, TargetState.TRACKED)
+        self._measure(side, part, region, self._cut_state if part.cut else TargetState.TRACKED)
         return region
 
     def _update_on_face(
@@ -329,8 +333,9 @@ class HandTracks:
         self.reported[side] = part.point
         if all(map(math.isfinite, part.root)):  # a compact (foreshortened) blob keeps the last body end
             self.roots[side] = part.root
-        if state is TargetState.TRACKED:
+        if state is TargetState.TRACKED or part.cut:
             track.missed = 0
+        if state is TargetState.TRACKED:
             track.ref_area_px = 0.8 * track.ref_area_px + 0.2 * part.area_px
             self.region_areas[side] = 0.8 * self.region_areas[side] + 0.2 * region.area_px
 
@@ -343,8 +348,8 @@ class HandTracks:
         track = self.tracks[side]
         return hand_point(
             region,
-            shoulder_point(_xy(head), head.box.width, side, self.config.motion),
-            self.config.motion.hand_length * max(head.box.width, 1),
+            shoulder_point(_xy(head), self.head_width(head), side, self.config.motion),
+            self.config.motion.hand_length * max(self.head_width(head), 1),
             predicted=track.predicted_point() if predicted and track.active else None,
             root=self.roots[side] if predicted and track.active else None,
             frame_size=self._frame_size,
