@@ -5,6 +5,14 @@ The skeleton's segment lengths are fractions of body height (Winter 2009, see ``
 ``avatar_model/avatar.xml`` is this module's output for the default height; regenerate it with
 ``python -m retarget.avatar_builder`` after editing ``avatar.toml``.
 
+``build_avatar_xml(physics=True)`` gives the simulated body, shipped as ``avatar_physics.xml``: the
+same bodies, joints, geoms, sites, cameras and keyframes (the same qpos layout), plus masses and
+inertias from Winter's segment tables, gravity, joint damping and armature, contacts between the
+arms and the body, and one actuator per spine, neck, head and arm joint with a force limit from
+the rule in ``avatar.toml [dynamics.actuation]``. The face rig has no actuators: it stays
+kinematic. The kinematic ``avatar.xml`` is unchanged by all this (IK, rendering and the FBA
+conversion keep using it).
+
 World frame: x = the avatar's left, y = backwards, z = up (the avatar faces -y). Every body frame is
 aligned with the world at rest, so joint axes are given in world coordinates.
 """
@@ -14,7 +22,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 from xml.sax.saxutils import quoteattr
@@ -26,6 +34,12 @@ from retarget.resources import avatar_model_dir, load_toml
 ARM_COLLISION = 'contype="2" conaffinity="1"'
 BODY_COLLISION = 'contype="1" conaffinity="2"'
 NO_COLLISION = 'contype="0" conaffinity="0"'
+#: Standard gravity [m/s^2] of the simulated body.
+GRAVITY_M_S2 = 9.81
+#: Mass [kg] and inertia [kg m^2] of each face-rig body in the simulated model: a token MuJoCo needs
+#: for a jointed body; the face is kinematic (its joints follow the animation, see retarget.physics).
+FACE_TOKEN_MASS_KG = 1e-3
+FACE_TOKEN_INERTIA = 1e-7
 
 
 def _fmt(*values: float) -> str:
@@ -34,14 +48,64 @@ def _fmt(*values: float) -> str:
 
 @dataclass(frozen=True)
 class _Landmarks:
-    """World positions [m] of the skeleton's joint centres at rest, for one body height."""
+    """World positions [m] of the skeleton's joint centres at rest, for one body height.
+
+    Attributes:
+        H: body height [m].
+        p: proportions (fractions of ``H``).
+        M: body mass [kg].
+        dyn: ``avatar.toml [dynamics]``.
+    """
 
     H: float
     p: dict[str, float]
+    M: float = 0.0
+    dyn: dict[str, Any] = field(default_factory=dict)
 
     def f(self, key: str) -> float:
         """Length [m] of a proportion given as a fraction of body height."""
         return self.H * self.p[key]
+
+    def mass(self, segment: str) -> float:
+        """Mass [kg] of a segment of ``[dynamics.mass_fraction]``."""
+        return self.M * self.dyn["mass_fraction"][segment]
+
+
+@dataclass(frozen=True)
+class _Inertial:
+    """A body's mass properties at rest (body frames are aligned with the world at rest).
+
+    Attributes:
+        mass: [kg].
+        com: centre of mass, world [m].
+        diag: principal moments about the centre of mass along the world axes [kg m^2].
+    """
+
+    mass: float
+    com: tuple[float, float, float]
+    diag: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class JointDynamics:
+    """What the actuation rules of ``avatar.toml [dynamics.actuation]`` give one joint.
+
+    Attributes:
+        inertia: effective inertia about the axis at rest (the diagonal of ``M``) [kg m^2].
+        coupled_inertia: the largest row sum ``sum_i |M_ji|`` over the joint's part and the rule's
+            poses [kg m^2].
+        gravity_torque: the largest gravity torque on the joint over the rule's poses [N m].
+        damping: joint damping [N m s/rad].
+        armature: armature inertia [kg m^2].
+        force_limit: actuator force limit [N m]; 0 for an unactuated (face) joint.
+    """
+
+    inertia: float
+    coupled_inertia: float
+    gravity_torque: float
+    damping: float
+    armature: float
+    force_limit: float
 
 
 class _Xml:
@@ -72,11 +136,24 @@ class _Xml:
 class _BodyWriter:
     """Writes nested bodies given absolute rest positions, adding the joints from the design."""
 
-    def __init__(self, xml: _Xml, joints_by_body: dict[str, list[dict[str, Any]]], fapu: dict):
+    def __init__(
+        self,
+        xml: _Xml,
+        joints_by_body: dict[str, list[dict[str, Any]]],
+        fapu: dict,
+        *,
+        physics: bool = False,
+        joint_dynamics: dict[str, JointDynamics] | None = None,
+        margin: float = 0.0,
+    ):
         self.xml = xml
+        self.margin = margin  # contact margin of every colliding geom [m], physics only
         self.joints_by_body = joints_by_body
         self.fapu = fapu
+        self.physics = physics
+        self.joint_dynamics = joint_dynamics or {}
         self.stack: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)]
+        self.names: list[str] = []
         self.joint_order: list[dict[str, Any]] = []  # MJCF order = the order of qpos
 
     def open(self, name: str, pos_world: tuple[float, float, float]) -> None:
@@ -84,12 +161,39 @@ class _BodyWriter:
         rel = tuple(a - b for a, b in zip(pos_world, parent, strict=True))
         self.xml.open("body", f'name="{name}" pos="{_fmt(*rel)}"')
         self.stack.append(pos_world)
+        self.names.append(name)
         for joint in self.joints_by_body.pop(name, []):
             self._joint(joint)
 
     def close(self) -> None:
         self.stack.pop()
+        self.names.pop()
         self.xml.close("body")
+
+    def inertial(self, inertial: _Inertial) -> None:
+        """The open body's mass properties (written in the simulated model only)."""
+        if not self.physics:
+            return
+        rel = tuple(a - b for a, b in zip(inertial.com, self.stack[-1], strict=True))
+        self.xml.leaf(
+            "inertial",
+            f'pos="{_fmt(*rel)}" mass="{_fmt(inertial.mass)}" diaginertia="{_fmt(*inertial.diag)}"',
+        )
+
+    def face_token(self) -> None:
+        """A face-rig body's token mass at its origin (the simulated model only)."""
+        d = FACE_TOKEN_INERTIA
+        self.inertial(_Inertial(FACE_TOKEN_MASS_KG, self.stack[-1], (d, d, d)))
+
+    @property
+    def body_collision(self) -> str:
+        """The attributes of a torso, neck or head geom that collides (its margin in physics)."""
+        return BODY_COLLISION + (f' margin="{_fmt(self.margin)}"' if self.physics else "")
+
+    @property
+    def arm_collision(self) -> str:
+        """The attributes of an arm geom that collides (its margin in physics)."""
+        return ARM_COLLISION + (f' margin="{_fmt(self.margin)}"' if self.physics else "")
 
     def geom(self, attrs: str) -> None:
         self.xml.leaf("geom", attrs)
@@ -102,16 +206,22 @@ class _BodyWriter:
         self.joint_order.append(joint)
         axis = _fmt(*joint["axis"])
         name = joint["name"]
+        dynamics = self.joint_dynamics.get(name)
+        extra = ""
+        if dynamics is not None:
+            extra = f' damping="{_fmt(dynamics.damping)}" armature="{_fmt(dynamics.armature)}"'
         if joint["kind"] == "hinge":
             lo, hi = joint["range_deg"]
             rng = _fmt(lo, hi)
-            self.xml.leaf("joint", f'name="{name}" type="hinge" axis="{axis}" range="{rng}" limited="true"')
+            self.xml.leaf(
+                "joint", f'name="{name}" type="hinge" axis="{axis}" range="{rng}" limited="true"{extra}'
+            )
         elif joint["kind"] == "slide":
             unit = self.fapu[_fap_unit_of(joint["fap"])]
             lo, hi = (v * unit / 1024.0 for v in joint["range_fapu"])
             self.xml.leaf(
                 "joint",
-                f'name="{name}" type="slide" axis="{axis}" range="{_fmt(lo, hi)}" limited="true"',
+                f'name="{name}" type="slide" axis="{axis}" range="{_fmt(lo, hi)}" limited="true"{extra}',
             )
         else:
             raise AvatarError(
@@ -149,11 +259,12 @@ def _face_geometry(H: float) -> dict[str, float]:
     }
 
 
-def build_avatar_xml(height_m: float | None = None) -> str:
+def build_avatar_xml(height_m: float | None = None, *, physics: bool = False) -> str:
     """Return the avatar's MJCF text.
 
     Args:
         height_m: body height [m]; ``None`` takes ``[body] height_m`` of ``avatar.toml``.
+        physics: the simulated body (``avatar_physics.xml``) instead of the kinematic avatar.
 
     Raises:
         AvatarError: the design data is inconsistent or the height is implausible.
@@ -162,33 +273,199 @@ def build_avatar_xml(height_m: float | None = None) -> str:
     H = float(height_m if height_m is not None else design["body"]["height_m"])
     if not 1.0 <= H <= 2.5:
         raise AvatarError(f"avatar height must be within [1.0, 2.5] m; got {H} m")
-    lm = _Landmarks(H, design["proportions"])
+    body = design["body"]
+    mass = float(body["mass_kg"]) * (H / float(body["height_m"])) ** 2  # the same body-mass index
+    lm = _Landmarks(H, design["proportions"], mass, design.get("dynamics", {}))
+    if not physics:
+        return _write(design, lm, physics=False)
+    dynamics = joint_dynamics_of(_write(design, lm, physics=True), design)
+    return _write(design, lm, physics=True, joint_dynamics=dynamics)
+
+
+def _joints_by_body(design: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
     joints_by_body: dict[str, list[dict[str, Any]]] = {}
     for joint in design["joint"]:
         joints_by_body.setdefault(joint["body"], []).append(joint)
+    return joints_by_body
+
+
+def _write(
+    design: dict[str, Any],
+    lm: _Landmarks,
+    *,
+    physics: bool,
+    joint_dynamics: dict[str, JointDynamics] | None = None,
+) -> str:
+    H = lm.H
+    joints_by_body = _joints_by_body(design)
     face = _face_geometry(H)
     xml = _Xml()
-    xml.lines.append(f"<!-- Generated by retarget.avatar_builder for a height of {H:.3f} m. -->")
+    what = ", the simulated body" if physics else ""
+    xml.lines.append(f"<!-- Generated by retarget.avatar_builder for a height of {H:.3f} m{what}. -->")
     xml.lines.append("<!-- Do not edit: change avatar.toml and run python -m retarget.avatar_builder -->")
     xml.open("mujoco", 'model="retarget_avatar"')
-    xml.leaf("compiler", 'angle="degree" autolimits="true"')
-    xml.leaf("option", 'gravity="0 0 0" integrator="implicitfast"')
+    if physics:
+        # Every moving body has an explicit <inertial> (Winter's tables); geoms add no mass.
+        xml.leaf("compiler", 'angle="degree" autolimits="true" inertiafromgeom="false"')
+        xml.leaf(
+            "option",
+            f'timestep="0.002" gravity="0 0 {_fmt(-GRAVITY_M_S2)}" integrator="implicitfast"',
+        )
+    else:
+        xml.leaf("compiler", 'angle="degree" autolimits="true"')
+        xml.leaf("option", 'gravity="0 0 0" integrator="implicitfast"')
     _visual(xml, design)
-    _assets(xml, design)
+    _assets(xml, design, physics=physics)
     xml.open("default")
-    xml.leaf("geom", f'{NO_COLLISION} density="1000"')
-    xml.leaf("joint", 'damping="1" armature="0.01"')
+    if physics:
+        contact = lm.dyn["contact"]
+        xml.leaf(
+            "geom",
+            f'{NO_COLLISION} density="1000" solref="{_fmt(contact["timeconst_s"], contact["dampratio"])}" '
+            f'friction="{_fmt(contact["friction"], 0.005, 0.0001)}"',
+        )
+        # Joint limits as stiff as the contacts: softer (MuJoCo's 20 ms), a hand pressed against the
+        # body bent the wrist 28 degrees past its limit.
+        xml.leaf(
+            "joint",
+            f'damping="1" armature="0.01" solreflimit="{_fmt(contact["timeconst_s"], contact["dampratio"])}"',
+        )
+    else:
+        xml.leaf("geom", f'{NO_COLLISION} density="1000"')
+        xml.leaf("joint", 'damping="1" armature="0.01"')
     xml.close("default")
     xml.open("worldbody")
     _world(xml, design, lm)
-    writer = _BodyWriter(xml, joints_by_body, face)
+    margin = float(lm.dyn["contact"]["margin_m"]) if physics else 0.0
+    writer = _BodyWriter(
+        xml, joints_by_body, face, physics=physics, joint_dynamics=joint_dynamics, margin=margin
+    )
     _skeleton(writer, lm, face)
     xml.close("worldbody")
     if joints_by_body:
         raise AvatarError(f"avatar.toml names bodies the builder does not make: {sorted(joints_by_body)}")
+    if joint_dynamics is not None:
+        _actuators(xml, writer.joint_order, joint_dynamics)
     _keyframes(xml, design, writer.joint_order)
     xml.close("mujoco")
     return xml.text()
+
+
+#: Random poses over which the actuation rules take their maxima (seeded: the file is reproducible).
+RULE_POSES = 4096
+#: The parts whose joints accelerate together in the force-limit rule, by joint-name prefix.
+RULE_PARTS = {
+    "right arm": ("r_",),
+    "left arm": ("l_",),
+    "neck and head": ("vc4_", "skullbase_"),
+    "spine": ("vl3_", "vt6_"),
+}
+
+
+def _part(name: str) -> str:
+    for part, prefixes in RULE_PARTS.items():
+        if name.startswith(prefixes):
+            return part
+    raise AvatarError(f"joint {name!r} carries a BAP but belongs to no part of RULE_PARTS (avatar_builder)")
+
+
+def joint_dynamics_of(model_xml: str, design: dict[str, Any]) -> dict[str, JointDynamics]:
+    """The actuation rules of ``[dynamics.actuation]`` for every joint that carries a BAP.
+
+    The force limit of joint ``j`` is the largest torque it needs, in any pose, to hold the body
+    against gravity while every joint of its part (an arm with its clavicle, the neck and head,
+    the spine: :data:`RULE_PARTS`) accelerates at up to ``a = peak_acceleration``: inverse dynamics
+    ``tau = M(q) qdd + g(q)`` is linear in ``qdd``, so over the box ``|qdd_i| <= a`` that is
+    ``|g_j(q)| + a * sum_i |M_ji(q)|``, ``i`` over the part; the maximum is taken over
+    :data:`RULE_POSES` random poses
+    within the joint ranges (seed 0; the face at rest) of the simulated model ``model_xml``
+    (compiled without actuators, armature and damping). The row sum counts the coupling: a wrist
+    must also hold the hand when the elbow and shoulder accelerate. Damping is ``I_rest /
+    damping_time`` and armature ``armature_fraction * I_rest``, ``I_rest`` the joint's effective
+    inertia at rest (its diagonal entry of ``M``). A joint and its mirror on the other side take
+    the larger of their sampled maxima. Face joints (FAPs) get none: the face rig is kinematic.
+    """
+    import mujoco
+    import numpy as np
+
+    rules = design["dynamics"]["actuation"]
+    model = mujoco.MjModel.from_xml_string(model_xml)
+    model.dof_armature[:] = 0.0
+    model.dof_damping[:] = 0.0
+    data = mujoco.MjData(model)
+    bap_joints = [j["name"] for j in design["joint"] if "bap" in j]
+    ids = [model.joint(name).id for name in bap_joints]
+    dofs = model.jnt_dofadr[ids]
+    qadr = model.jnt_qposadr[ids]
+    parts = [_part(name) for name in bap_joints]
+    same_part = np.zeros((len(ids), model.nv))  # row k: 1 on the dofs of joint k's part
+    for k, part in enumerate(parts):
+        same_part[k, dofs[[i for i, other in enumerate(parts) if other == part]]] = 1.0
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_forward(model, data)
+    mujoco.mj_fullM(model, data, full)
+    inertia_rest = np.diag(full)[dofs].copy()
+    rng = np.random.default_rng(0)
+    lo, hi = model.jnt_range[ids, 0], model.jnt_range[ids, 1]
+    gravity = np.zeros(len(ids))
+    coupled = np.zeros(len(ids))
+    limit = np.zeros(len(ids))
+    alpha = float(rules["peak_acceleration_rad_s2"])
+    for _ in range(RULE_POSES):
+        data.qpos[:] = 0.0
+        data.qpos[qadr] = rng.uniform(lo, hi)
+        mujoco.mj_forward(model, data)  # qvel = 0: qfrc_bias is gravity alone
+        mujoco.mj_fullM(model, data, full)
+        g = np.abs(data.qfrc_bias[dofs])
+        rows = (np.abs(full[dofs]) * same_part).sum(axis=1)
+        gravity = np.maximum(gravity, g)
+        coupled = np.maximum(coupled, rows)
+        limit = np.maximum(limit, g + alpha * rows)
+    # The two sides are mirror images: each takes the larger of its own and its mirror's sampled maxima.
+    index = {name: k for k, name in enumerate(bap_joints)}
+    for k, name in enumerate(bap_joints):
+        mirror = {"r_": "l_", "l_": "r_"}.get(name[:2], "") + name[2:]
+        if mirror in index:
+            for values in (gravity, coupled, limit):
+                values[k] = values[index[mirror]] = max(values[k], values[index[mirror]])
+    return {
+        name: JointDynamics(
+            inertia=float(inertia_rest[k]),
+            coupled_inertia=float(coupled[k]),
+            gravity_torque=float(gravity[k]),
+            damping=float(inertia_rest[k]) / float(rules["damping_time_s"]),
+            armature=float(rules["armature_fraction"]) * float(inertia_rest[k]),
+            force_limit=float(limit[k]),
+        )
+        for k, name in enumerate(bap_joints)
+    }
+
+
+def _actuators(xml: _Xml, joints: list[dict[str, Any]], dynamics: dict[str, JointDynamics]) -> None:
+    """One actuator per joint with dynamics: force = ctrl + b1 q + b2 qdot, clamped to the limit.
+
+    ``retarget.physics`` makes each a PD servo with feed-forward by setting ``biasprm`` (-kp, -kv)
+    and ``ctrl`` (kp q_ref + kv qdot_ref + tau_ff); the damping term is then integrated implicitly.
+    """
+    xml.open("actuator")
+    xml.comment(
+        "force limit: max over poses of |gravity torque| + peak acceleration * sum_i |M_ji|, i in the part"
+    )
+    for joint in joints:
+        d = dynamics.get(joint["name"])
+        if d is None:
+            continue
+        name = joint["name"]
+        xml.comment(
+            f"{name}: I = {d.inertia:.4g} kg m^2 at rest, sum |M_j.| <= {d.coupled_inertia:.4g} kg m^2, "
+            f"tau_g <= {d.gravity_torque:.4g} N m"
+        )
+        xml.leaf(
+            "general",
+            f'name="{name}" joint="{name}" gainprm="1" biastype="affine" biasprm="0 0 0" '
+            f'forcelimited="true" forcerange="{_fmt(-d.force_limit, d.force_limit)}"',
+        )
+    xml.close("actuator")
 
 
 def _visual(xml: _Xml, design: dict[str, Any]) -> None:
@@ -208,7 +485,7 @@ def _visual(xml: _Xml, design: dict[str, Any]) -> None:
     xml.close("visual")
 
 
-def _assets(xml: _Xml, design: dict[str, Any]) -> None:
+def _assets(xml: _Xml, design: dict[str, Any], *, physics: bool = False) -> None:
     looks = design["looks"]
     xml.open("asset")
     # A plain colour, not a texture: sampling a texture on every background pixel made a CPU
@@ -225,6 +502,8 @@ def _assets(xml: _Xml, design: dict[str, Any]) -> None:
         )
     xml.leaf("material", 'name="pupil" rgba="0.02 0.02 0.02 1" specular="0.5"')
     xml.leaf("material", 'name="mouth" rgba="0.25 0.05 0.06 1" specular="0"')
+    if physics:  # for the optional desk that retarget.physics adds to the scene
+        xml.leaf("material", f'name="desk" rgba="{_fmt(*looks["desk"])}" specular="0.1" shininess="0.1"')
     xml.close("asset")
 
 
@@ -260,25 +539,68 @@ def _world(xml: _Xml, design: dict[str, Any], lm: _Landmarks) -> None:
     )
 
 
+def _solid_ellipsoid(
+    mass: float, centre: tuple[float, float, float], size: tuple[float, float, float]
+) -> _Inertial:
+    a, b, c = size
+    diag = (mass * (b * b + c * c) / 5, mass * (a * a + c * c) / 5, mass * (a * a + b * b) / 5)
+    return _Inertial(mass, centre, diag)
+
+
+def _solid_cylinder(
+    mass: float, centre: tuple[float, float, float], radius: float, length: float, axis: int
+) -> _Inertial:
+    """A solid cylinder along world axis ``axis`` (0 = x, 2 = z)."""
+    transverse = mass * (3 * radius * radius + length * length) / 12
+    diag = [transverse, transverse, transverse]
+    diag[axis] = mass * radius * radius / 2
+    return _Inertial(mass, centre, (diag[0], diag[1], diag[2]))
+
+
+def _limb(
+    mass: float,
+    top: tuple[float, float, float],
+    length: float,
+    com_fraction: float,
+    gyration_fraction: float,
+    longitudinal: float,
+) -> _Inertial:
+    """A segment hanging along -z from ``top``.
+
+    Winter's centre of mass and transverse radius of gyration; ``longitudinal`` is the moment about
+    the long axis [kg m^2].
+    """
+    transverse = mass * (gyration_fraction * length) ** 2
+    centre = (top[0], top[1], top[2] - com_fraction * length)
+    return _Inertial(mass, centre, (transverse, transverse, longitudinal))
+
+
 def _skeleton(w: _BodyWriter, lm: _Landmarks, face: dict[str, float]) -> None:
     H, f = lm.H, lm.f
     hip_z, sh_z = f("hip"), f("shoulder")
     w.open("sacrum", (0.0, 0.0, hip_z))
+    pelvis = (f("hip_width") * 0.5, 0.062 * H, 0.06 * H)
     w.geom(
-        f'name="pelvis" type="ellipsoid" size="{_fmt(f("hip_width") * 0.5, 0.062 * H, 0.06 * H)}" '
-        f'pos="{_fmt(0, 0.005 * H, 0.02 * H)}" material="trousers" {BODY_COLLISION}'
+        f'name="pelvis" type="ellipsoid" size="{_fmt(*pelvis)}" '
+        f'pos="{_fmt(0, 0.005 * H, 0.02 * H)}" material="trousers" {w.body_collision}'
     )
+    w.inertial(_solid_ellipsoid(lm.mass("pelvis"), (0.0, 0.005 * H, hip_z + 0.02 * H), pelvis))
     w.open("l3", (0.0, 0.0, 0.58 * H))
+    abdomen = (0.085 * H, 0.057 * H, 0.1 * H)
     w.geom(
-        f'name="abdomen" type="ellipsoid" size="{_fmt(0.085 * H, 0.057 * H, 0.1 * H)}" '
-        f'pos="{_fmt(0, 0.003 * H, 0.04 * H)}" material="shirt" {BODY_COLLISION}'
+        f'name="abdomen" type="ellipsoid" size="{_fmt(*abdomen)}" '
+        f'pos="{_fmt(0, 0.003 * H, 0.04 * H)}" material="shirt" {w.body_collision}'
     )
+    w.inertial(_solid_ellipsoid(lm.mass("abdomen"), (0.0, 0.003 * H, 0.62 * H), abdomen))
     w.open("t6", (0.0, 0.0, 0.69 * H))
+    chest = (f("chest_width") * 0.53, f("chest_depth") / 2, 0.11 * H)
     w.geom(
         f'name="chest" type="ellipsoid" size="'
-        f'{_fmt(f("chest_width") * 0.53, f("chest_depth") / 2, 0.11 * H)}" '
-        f'pos="{_fmt(0, 0.004 * H, 0.045 * H)}" material="shirt" {BODY_COLLISION}'
+        f'{_fmt(*chest)}" '
+        f'pos="{_fmt(0, 0.004 * H, 0.045 * H)}" material="shirt" {w.body_collision}'
     )
+    thorax = lm.mass("thorax") - 2 * lm.mass("clavicle") if w.physics else 0.0
+    w.inertial(_solid_ellipsoid(thorax, (0.0, 0.004 * H, 0.735 * H), chest))
     half_sh = f("shoulder_width") / 2 - f("shoulder_inset")
     w.geom(
         f'name="shoulders" type="capsule" size="{_fmt(0.032 * H)}" '
@@ -322,10 +644,23 @@ def _head(w: _BodyWriter, lm: _Landmarks, face: dict[str, float]) -> None:
     w.open("c4", (0.0, y0, neck_z))
     w.geom(
         f'name="neck" type="capsule" size="{_fmt(f("neck_radius"))}" '
-        f'fromto="{_fmt(0, 0, -0.03 * H, 0, 0, 0.04 * H)}" material="skin" {BODY_COLLISION}'
+        f'fromto="{_fmt(0, 0, -0.03 * H, 0, 0, 0.04 * H)}" material="skin" {w.body_collision}'
     )
+    if w.physics:
+        share = lm.dyn["mass_fraction"]["neck_share"]
+        neck_mass = lm.mass("head_and_neck") * share
+        w.inertial(_solid_cylinder(neck_mass, (0.0, y0, neck_z + 0.005 * H), f("neck_radius"), 0.07 * H, 2))
     w.open("skull", (0.0, y0, skull_z))
     eye_z = f("eye")
+    if w.physics:
+        # Winter's head and neck: centre of mass at the ear canal (the ears' centre), segment
+        # length from C7-T1 (design: at shoulder height) to the ear canal.
+        ear_z = eye_z - 0.018 * s
+        length = ear_z - f("shoulder")
+        mass = lm.mass("head_and_neck") * (1.0 - share)
+        k = lm.dyn["gyration_fraction"]["head_and_neck"] * length
+        com_z = f("shoulder") + lm.dyn["com_fraction"]["head_and_neck"] * length
+        w.inertial(_Inertial(mass, (0.0, y0 + 0.006 * s, com_z), (mass * k * k,) * 3))
     nose_bottom = eye_z - face["ENS"]
     mouth_z = nose_bottom - face["MNS"]
     hx, hy = f("head_width") / 2, f("head_depth") / 2
@@ -336,7 +671,7 @@ def _head(w: _BodyWriter, lm: _Landmarks, face: dict[str, float]) -> None:
         rel = (e.centre[0], e.centre[1] - y0, e.centre[2] - skull_z)
         w.geom(
             f'name="{name}" type="ellipsoid" size="{_fmt(*e.size)}" pos="{_fmt(*rel)}" '
-            f'material="skin" {BODY_COLLISION}'
+            f'material="skin" {w.body_collision}'
         )
     w.geom(
         f'name="hair" type="ellipsoid" size="{_fmt(hx * 1.06, hy * 1.0, 0.09 * s)}" '
@@ -387,6 +722,7 @@ def _eyes(
         ex = sign * face["ES"] / 2
         ey = _face_front(shapes, ex, eye_z) + 0.45 * eye_r
         w.open(f"{side}_eyeball", (ex, ey, eye_z))
+        w.face_token()
         w.geom(f'type="sphere" size="{_fmt(eye_r)}" material="eye_white"')
         w.geom(
             f'type="ellipsoid" size="{_fmt(iris_r, 0.25 * eye_r, iris_r)}" '
@@ -400,12 +736,14 @@ def _eyes(
         # Upper eyelid: a skin shutter in front of the eyeball; sliding down one IRISD closes it.
         lid_half = iris_r + 0.0012 * s
         w.open(f"{side}_upper_eyelid", (ex, ey - 0.62 * eye_r, eye_z + iris_r + lid_half - 0.002 * s))
+        w.face_token()
         w.geom(f'type="ellipsoid" size="{_fmt(0.95 * eye_r, 0.55 * eye_r, lid_half)}" material="skin"')
         w.close()
         brow_z = eye_z + 0.021 * s
         for part, offset in (("inner", 0.45), ("outer", 1.3)):
             bx = sign * (abs(ex) + (offset - 0.9) * 0.022 * s)
             w.open(f"{side}_{part}_eyebrow", (bx, _face_front(shapes, bx, brow_z) - 0.001 * s, brow_z))
+            w.face_token()
             w.geom(
                 f'type="capsule" size="{_fmt(0.0022 * s)}" '
                 f'fromto="{_fmt(-0.0085 * s, 0, 0, 0.0085 * s, 0, 0)}" material="brow"'
@@ -421,6 +759,7 @@ def _mouth(
     half_mw = face["MW"] / 2
     front = _face_front(shapes, 0.0, mouth_z)
     w.open("upper_lip", (0.0, front + 0.0005 * s, mouth_z + lip_r))
+    w.face_token()
     w.geom(
         f'type="capsule" size="{_fmt(lip_r)}" '
         f'fromto="{_fmt(-half_mw * 0.78, 0.004 * s, 0, half_mw * 0.78, 0.004 * s, 0)}" material="lips"'
@@ -430,6 +769,7 @@ def _mouth(
     chin_z = lm.f("chin")
     hinge = (0.0, front + 0.08 * s, mouth_z + 0.03 * s)
     w.open("jaw", hinge)
+    w.face_token()
     chin_centre = (0.0, front + 0.036 * s, chin_z + 0.024 * s)
     w.geom(
         f'name="chin" type="ellipsoid" size="{_fmt(0.036 * s, 0.04 * s, 0.027 * s)}" '
@@ -437,6 +777,7 @@ def _mouth(
     )
     w.site("chin_tip", (0.0, chin_centre[1] - 0.037 * s, chin_z + 0.012 * s))
     w.open("lower_lip", (0.0, front + 0.001 * s, mouth_z - lip_r * 1.1))
+    w.face_token()
     w.geom(
         f'type="capsule" size="{_fmt(lip_r * 1.1)}" '
         f'fromto="{_fmt(-half_mw * 0.72, 0.004 * s, 0, half_mw * 0.72, 0.004 * s, 0)}" material="lips"'
@@ -446,6 +787,7 @@ def _mouth(
     for side, sign in (("r", -1.0), ("l", 1.0)):
         cx = sign * half_mw
         w.open(f"{side}_cornerlip", (cx, _face_front(shapes, cx, mouth_z) + 0.002 * s, mouth_z))
+        w.face_token()
         w.geom(f'type="sphere" size="{_fmt(lip_r * 0.95)}" material="lips"')
         w.close()
 
@@ -461,35 +803,58 @@ def _arm(w: _BodyWriter, lm: _Landmarks, side: str, sign: float) -> None:
         f'name="{side}_clavicle" type="capsule" size="{_fmt(0.012 * H)}" '
         f'fromto="{_fmt(0, 0, 0, sh_x - clav[0], 0.016 * H, -0.004 * H)}" material="shirt"'
     )
+    clavicle_end = (sh_x, clav[1] + 0.016 * H, clav[2] - 0.004 * H)
+    middle = ((clav[0] + sh_x) / 2, clav[1] + 0.008 * H, clav[2] - 0.002 * H)
+    if w.physics:
+        w.inertial(_solid_cylinder(lm.mass("clavicle"), middle, 0.012 * H, math.dist(clav, clavicle_end), 0))
+    com, gyr = lm.dyn.get("com_fraction", {}), lm.dyn.get("gyration_fraction", {})
     w.open(f"{side}_upperarm", (sh_x, 0.004 * H, sh_z))
     elbow_z = sh_z - f("upper_arm")
     w.geom(
         f'name="{side}_upperarm" type="capsule" size="{_fmt(f("arm_radius"))}" '
         f'fromto="{_fmt(0, 0, -0.01 * H, 0, 0, elbow_z - sh_z + 0.02 * H)}" material="shirt"'
-    )  # no collision class: the upper arm always touches the chest at the shoulder
+        + (f" {w.arm_collision}" if w.physics else "")
+    )  # kinematic avatar: no collision class, the IK keeps the forearms and hands out of the body
+    if w.physics:
+        m = lm.mass("upper_arm")
+        top = (sh_x, 0.004 * H, sh_z)
+        w.inertial(
+            _limb(m, top, f("upper_arm"), com["upper_arm"], gyr["upper_arm"], m * f("arm_radius") ** 2 / 2)
+        )
     w.open(f"{side}_forearm", (sh_x, 0.004 * H, elbow_z))
     wrist_z = elbow_z - f("forearm")
     w.geom(
         f'name="{side}_forearm" type="capsule" size="{_fmt(f("forearm_radius"))}" '
         f'fromto="{_fmt(0, 0, 0, 0, 0, wrist_z - elbow_z + 0.006 * H)}" material="skin" '
-        f"{ARM_COLLISION}"
+        f"{w.arm_collision}"
     )
+    if w.physics:
+        m = lm.mass("forearm")
+        top = (sh_x, 0.004 * H, elbow_z)
+        w.inertial(
+            _limb(m, top, f("forearm"), com["forearm"], gyr["forearm"], m * f("forearm_radius") ** 2 / 2)
+        )
     w.open(f"{side}_hand", (sh_x, 0.004 * H, wrist_z))
     hand = f("hand")
     palm = 0.47 * hand
+    if w.physics:  # Winter's hand segment ends at knuckle II: the palm
+        m = lm.mass("hand")
+        top = (sh_x, 0.004 * H, wrist_z)
+        width, depth = 2 * 0.0075 * H, 2 * 0.024 * H
+        w.inertial(_limb(m, top, palm, com["hand"], gyr["hand"], m * (width**2 + depth**2) / 12))
     w.geom(
         f'name="{side}_palm" type="box" size="{_fmt(0.0075 * H, 0.024 * H, palm / 2)}" '
-        f'pos="{_fmt(0, 0, -palm / 2)}" material="skin" {ARM_COLLISION}'
+        f'pos="{_fmt(0, 0, -palm / 2)}" material="skin" {w.arm_collision}'
     )
     w.geom(
         f'name="{side}_fingers" type="box" size="{_fmt(0.0065 * H, 0.022 * H, (hand - palm) / 2)}" '
         f'pos="{_fmt(0, 0.001 * H, -palm - (hand - palm) / 2 + 0.004 * H)}" '
-        f'euler="{_fmt(0, sign * -12, 0)}" material="skin" {ARM_COLLISION}'
+        f'euler="{_fmt(0, sign * -12, 0)}" material="skin" {w.arm_collision}'
     )
     w.geom(
         f'name="{side}_thumb" type="capsule" size="{_fmt(0.0055 * H)}" '
         f'fromto="{_fmt(-sign * 0.004 * H, -0.02 * H, -0.2 * palm, -sign * 0.011 * H, -0.03 * H, -0.85 * palm)}" '  # noqa: E501
-        'material="skin"'
+        'material="skin"' + (f" {w.arm_collision}" if w.physics else "")
     )
     w.site(f"{side}_hand", (sh_x, 0.004 * H, wrist_z - palm / 2), size=0.01)
     # The hand's centre of gravity as a camera sees it (palm and fingers by area): the point a
@@ -525,13 +890,20 @@ def _keyframes(xml: _Xml, design: dict[str, Any], joint_order: list[dict[str, An
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Regenerate ``avatar_model/avatar.xml`` (or write another height elsewhere)."""
+    """Regenerate ``avatar_model/avatar.xml`` and ``avatar_physics.xml`` (or another height elsewhere)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--height", type=float, default=None, help="body height [m]")
     parser.add_argument("--out", type=Path, default=avatar_model_dir() / "avatar.xml")
+    parser.add_argument(
+        "--physics-out",
+        type=Path,
+        default=avatar_model_dir() / "avatar_physics.xml",
+        help="where the simulated body goes",
+    )
     args = parser.parse_args(argv)
     args.out.write_text(build_avatar_xml(args.height))
-    print(f"wrote {args.out}", file=sys.stderr)
+    args.physics_out.write_text(build_avatar_xml(args.height, physics=True))
+    print(f"wrote {args.out} and {args.physics_out}", file=sys.stderr)
     return 0
 
 
