@@ -1,4 +1,4 @@
-"""Settings of ``retarget run``: the camera set-up, the operator-to-avatar mapping and smoothing.
+"""Settings of ``retarget run``: camera set-up, operator-to-avatar mapping, smoothing, physics, scene.
 
 Frozen dataclasses with defaults that work for the paper's set-up, loadable from TOML::
 
@@ -26,12 +26,29 @@ Frozen dataclasses with defaults that work for the paper's set-up, loadable from
     bridge_s = 0.3             # gaps bridged by extrapolation; longer ones ease to rest
     rest_ease_s = 0.8          # time to ease a lost arm to the rest pose
 
+    [physics]                  # the simulated avatar (retarget.physics); see PhysicsConfig
+    enabled = true             # false: today's kinematic avatar (the IK pose is written as it is)
+    max_timestep_s = 0.002     # the physics step: the frame period over the fewest substeps within this
+    bandwidth_hz = 5.0         # servo natural frequency; gains kp = I w^2, kv = 2 zeta I w
+    damping_ratio = 1.0        # zeta
+    feedforward = "bias"       # or "inverse_dynamics", "gravity", "none"
+    release_s = 0.5            # a lost arm's gains ramp down over this ...
+    regain_s = 0.3             # ... and up again when it is tracked again
+    relaxed_damping_time_s = 0.1  # a relaxed arm's damping: I / this
+    max_speed_rad_s = 8.0      # reference speeds beyond this are followed at this
+
+    [scene]
+    desk = false               # a desk in front of the avatar; hands rest on it
+    desk_height_m = 1.0        # its top above the floor (the avatar's hips are at 0.93 m)
+    desk_distance_m = 0.2      # its near edge in front of the avatar's vertical axis
+
 Unknown keys and wrong types are errors that name the file, the section and the valid keys.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -123,6 +140,85 @@ class SmoothingConfig:
             _require(self, name, getattr(self, name) >= 0)
 
 
+class Feedforward(enum.Enum):
+    """The feed-forward torque of the physics servos: inverse dynamics (``mj_rne``) on the reference."""
+
+    #: gravity, Coriolis and joint damping at the reference's pose and velocity (inverse dynamics
+    #: without the acceleration term): the servo supplies the inertial force, which smooths.
+    BIAS = "bias"
+    #: all of inverse dynamics, M times the reference's acceleration included: tracks closest and
+    #: passes the reference's jerk on.
+    INVERSE_DYNAMICS = "inverse_dynamics"
+    #: gravity alone at the reference pose.
+    GRAVITY = "gravity"
+    #: PD alone: the arms sag by tau_g / kp.
+    NONE = "none"
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """The simulated avatar that follows the IK reference (:mod:`retarget.physics`).
+
+    Attributes:
+        enabled: simulate; off gives the kinematic avatar (the reference pose is written as it is).
+        max_timestep_s: the physics timestep is the frame period divided by the fewest substeps that
+            keep it within this [s] (25 fps: 20 substeps of 2 ms).
+        bandwidth_hz: natural frequency of every servo [Hz]: kp = I (2 pi f)^2, kv = 2 zeta I (2 pi f),
+            I the joint's effective inertia in the current pose.
+        damping_ratio: zeta of the servos.
+        feedforward: the servos' feed-forward torque (see :class:`Feedforward`).
+        release_s: on tracking loss an arm's servo gains and feed-forward ramp to zero over this [s].
+        regain_s: and back to full over this when the arm is driven again [s].
+        relaxed_damping_time_s: a relaxed arm's servo damping is I / this [s]: it settles under
+            gravity instead of swinging.
+        max_speed_rad_s: the reference velocity a servo follows is capped at this [rad/s] (and its
+            acceleration at the actuation rule's peak acceleration, ``avatar.toml``): a jump between
+            two frames is followed as fast as the body moves, not in one frame.
+    """
+
+    enabled: bool = True
+    max_timestep_s: float = 0.002
+    bandwidth_hz: float = 5.0
+    damping_ratio: float = 1.0
+    feedforward: Feedforward = Feedforward.BIAS
+    release_s: float = 0.5
+    regain_s: float = 0.3
+    relaxed_damping_time_s: float = 0.1
+    max_speed_rad_s: float = 8.0
+
+    def __post_init__(self) -> None:
+        _require(self, "max_speed_rad_s", 0.5 <= self.max_speed_rad_s <= 100.0)
+        _require(self, "max_timestep_s", 1e-4 <= self.max_timestep_s <= 0.01)
+        _require(self, "bandwidth_hz", 0.1 <= self.bandwidth_hz <= 50.0)
+        _require(self, "damping_ratio", 0.05 <= self.damping_ratio <= 5.0)
+        _require(self, "release_s", 0.0 <= self.release_s <= 10.0)
+        _require(self, "regain_s", 0.0 <= self.regain_s <= 10.0)
+        _require(self, "relaxed_damping_time_s", 0.005 <= self.relaxed_damping_time_s <= 10.0)
+        if not isinstance(self.feedforward, Feedforward):
+            raise ConfigError(
+                f"[PhysicsConfig] feedforward = {self.feedforward!r}; valid: {[f.value for f in Feedforward]}"
+            )
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """What surrounds the simulated avatar (physics only; world axes: x left, y back, z up).
+
+    Attributes:
+        desk: a desk in front of the avatar: the hands and arms rest on it and cannot pass through.
+        desk_height_m: height of its top surface above the floor [m].
+        desk_distance_m: its near edge's distance in front of the avatar's vertical axis [m].
+    """
+
+    desk: bool = False
+    desk_height_m: float = 1.0
+    desk_distance_m: float = 0.2
+
+    def __post_init__(self) -> None:
+        _require(self, "desk_height_m", 0.3 <= self.desk_height_m <= 1.6)
+        _require(self, "desk_distance_m", 0.05 <= self.desk_distance_m <= 1.5)
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """Everything ``retarget run`` can be told in a config file."""
@@ -130,6 +226,8 @@ class RunConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
     smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
 
     @classmethod
     def from_toml(cls, path: str | Path) -> RunConfig:
@@ -149,6 +247,8 @@ class RunConfig:
             ("camera", CameraConfig),
             ("mapping", MappingConfig),
             ("smoothing", SmoothingConfig),
+            ("physics", PhysicsConfig),
+            ("scene", SceneConfig),
         ):
             built[name] = _section(path, name, section_cls, data.get(name, {}))
         return cls(**built)
@@ -161,11 +261,24 @@ def _section(path: str | Path, name: str, section_cls: type, values: Any) -> Any
     unknown = sorted(set(values) - set(valid))
     if unknown:
         raise ConfigError(f"{path}: unknown key(s) {unknown} in [{name}]; valid: {sorted(valid)}")
+    built: dict[str, Any] = {}
     for key, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        default = valid[key].default
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ConfigError(f"{path}: [{name}] {key} must be true or false; got {value!r}")
+            built[key] = value
+        elif isinstance(default, enum.Enum):
+            choices = [member.value for member in type(default)]
+            if value not in choices:
+                raise ConfigError(f"{path}: [{name}] {key} must be one of {choices}; got {value!r}")
+            built[key] = type(default)(value)
+        elif isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{path}: [{name}] {key} must be a number; got {value!r}")
+        else:
+            built[key] = float(value)
     try:
-        return section_cls(**{k: float(v) for k, v in values.items()})
+        return section_cls(**built)
     except ConfigError as err:
         raise ConfigError(f"{path}: {err}") from err
 
