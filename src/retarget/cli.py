@@ -8,6 +8,7 @@ error, the traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import os
 import sys
@@ -75,6 +76,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
         settings=RenderSettings(width=width, height=height),
         source_unit=args.source_unit,
         progress=_Progress("rendering"),
+        physics=args.physics,
     )
     _report_play(result)
     return 0
@@ -138,6 +140,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from retarget.run import run, stderr_progress
 
     config = RunConfig.from_toml(args.config) if args.config else RunConfig()
+    if args.no_physics:
+        config = dataclasses.replace(config, physics=dataclasses.replace(config.physics, enabled=False))
     source: str | int = args.camera if args.camera is not None else args.video
     if source is None:
         raise RetargetError("give a VIDEO file or --camera N")
@@ -313,6 +317,11 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--png-dir", default=None, help="also write every frame as PNG into this folder")
     play.add_argument("--camera", choices=CAMERAS, default="front", help="[default: %(default)s]")
     play.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT [default: 640x480]")
+    play.add_argument(
+        "--physics",
+        action="store_true",
+        help="play the file through the simulated avatar (default: kinematic, the file is authoritative)",
+    )
     _add_source_unit(play)
     play.set_defaults(func=_cmd_play)
 
@@ -328,6 +337,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", default=None, metavar="FILE", help="a TOML config (camera set-up, ...)")
     run.add_argument("--max-frames", type=int, default=None, metavar="N", help="stop after N frames")
     run.add_argument("--no-render", action="store_true", help="write no videos (animation files only)")
+    run.add_argument(
+        "--no-physics",
+        action="store_true",
+        help="the kinematic avatar: write the IK pose as it is (default: simulated; also [physics] enabled)",
+    )
     run.add_argument(
         "--gesture",
         action="append",

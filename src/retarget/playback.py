@@ -1,7 +1,8 @@
 """The receiving side of the paper: play BAP/FAP animation on the avatar and render a video.
 
 FBA frames -> avatar poses (:mod:`retarget.fba.conversion`) -> offscreen render -> MP4 / PNG.
-Nothing here needs the tracker.
+Nothing here needs the tracker. The file is authoritative: the poses are shown as they are, unless
+``physics=True`` plays them through the simulated avatar (:mod:`retarget.physics`).
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ class PlayResult:
         clip: joint values clipped to the avatar's limits.
         render_ms_median: median render time per frame [ms].
         notes: warnings for the user (e.g. a BAP file whose angle unit is ambiguous).
+        physics: the simulation's report (:meth:`retarget.physics.PhysicsStage.report`) when the
+            file was played through it, else ``None``.
     """
 
     video: Path | None
@@ -48,6 +51,7 @@ class PlayResult:
     clip: ClipReport
     render_ms_median: float
     notes: tuple[str, ...] = ()
+    physics: dict | None = None
 
 
 def load_animations(
@@ -82,6 +86,7 @@ def play(
     avatar: Avatar | None = None,
     source_unit: str | None = None,
     progress: ProgressCallback | None = None,
+    physics: bool = False,
 ) -> PlayResult:
     """Play FBA files on the avatar and write a video and/or PNG frames.
 
@@ -94,6 +99,8 @@ def play(
         avatar: the avatar (default: the shipped one).
         source_unit: see :func:`load_animations`.
         progress: called as ``progress(done, total)`` after each frame.
+        physics: show the simulated avatar following the file's poses (every arm driven) instead
+            of the poses themselves.
     """
     if out is None and png_dir is None:
         raise RetargetError("nothing to write: give an output video and/or a PNG folder")
@@ -107,18 +114,26 @@ def play(
         if hint:
             notes.append(hint)
     settings = settings or RenderSettings()
-    data = mujoco.MjData(avatar.model)
+    model = avatar.model
+    report = None
+    if physics:
+        from retarget.physics import PhysicsStage
+
+        stage = PhysicsStage(avatar, fps=fps)
+        poses = np.array([stage.step(qpos).qpos for qpos in poses])
+        model, report = stage.model, stage.report()
+    data = mujoco.MjData(model)
     png_path = Path(png_dir) if png_dir is not None else None
     times: list[float] = []
 
-    with AvatarRenderer(avatar.model, settings) as renderer:
+    with AvatarRenderer(model, settings) as renderer:
         if camera not in renderer.camera_names:
             raise RetargetError(f"unknown camera {camera!r}; choose from {renderer.camera_names}")
         writer = Mp4Writer(out, fps=fps, size=(settings.width, settings.height)) if out else None
         try:
             for k, qpos in enumerate(poses):
                 data.qpos[:] = qpos
-                mujoco.mj_kinematics(avatar.model, data)
+                mujoco.mj_kinematics(model, data)
                 t0 = time.perf_counter()
                 frame = renderer.render(data, camera)
                 times.append(time.perf_counter() - t0)
@@ -141,4 +156,5 @@ def play(
         clip=clip,
         render_ms_median=float(np.median(times) * 1e3) if times else 0.0,
         notes=tuple(notes),
+        physics=report,
     )

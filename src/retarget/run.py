@@ -10,7 +10,11 @@ the outputs of one run folder:
   (boxes, skin pixels, features) next to the avatar,
 - ``angles.png``: head turn and nick over time as FAP values (the paper's figure 6),
 - ``summary.json``: frames, source fps, per-stage milliseconds, fraction of frames with each hand
-  tracked, the calibration, the nick cue (from the camera's tilt); written last.
+  tracked, the calibration, the nick cue (from the camera's tilt), the physics; written last.
+
+With ``[physics] enabled`` (the default) the pose of every frame (IK and behaviours) is the
+reference of the simulated avatar (:class:`retarget.physics.PhysicsStage`) and every output shows
+the simulated pose; disabled, the reference is written as it is (the kinematic avatar).
 
 Every file is written under a temporary name and renamed when complete. This module is one of
 the edges allowed to use OpenCV (drawing the overlay and the plot).
@@ -48,6 +52,7 @@ from retarget.exceptions import RetargetError
 from retarget.export import write_bvh
 from retarget.fba import write_bap, write_fap
 from retarget.fba.conversion import poses_to_animations
+from retarget.physics import SIDES, PhysicsStage
 from retarget.pipeline import Pipeline, PoseFrame
 from retarget.render import AvatarRenderer, Mp4Writer, RenderSettings, write_png
 
@@ -76,9 +81,12 @@ class RunResult:
         out_dir: the run folder.
         frames: frames processed.
         fps: the source's frame rate [Hz].
-        poses: (n, nq) avatar poses written and rendered: live motion with the behaviour layers.
+        poses: (n, nq) avatar poses written and rendered: live motion with the behaviour layers,
+            simulated when the physics is on.
         pose_frames: the pipeline's per-frame output (live motion alone).
         summary: the content of ``summary.json``.
+        reference_poses: (n, nq) the kinematic poses the simulation followed (physics on), else
+            ``None`` (then ``poses`` are the kinematic poses).
     """
 
     out_dir: Path
@@ -87,6 +95,7 @@ class RunResult:
     poses: npt.NDArray[np.float64]
     pose_frames: list[PoseFrame]
     summary: dict = field(default_factory=dict)
+    reference_poses: npt.NDArray[np.float64] | None = None
 
 
 def _check_writable(out_dir: Path) -> None:
@@ -157,15 +166,17 @@ def run(
     observations: list = []
     pose_frames: list[PoseFrame] = []
     mixed_poses: list[npt.NDArray[np.float64]] = []
+    reference_poses: list[npt.NDArray[np.float64]] = []
     behaviours = behaviour_layers or BehaviourLayers(avatar)
     stage_ms: dict[str, list[float]] = {
         "decode": [],
         "track": [],
         "behaviours": [],
+        "physics": [],
         "render": [],
         "latency": [],
     }
-    data = mujoco.MjData(avatar.model)
+    physics: PhysicsStage | None = None
     tracker = Tracker(tracker_config(config))
     pipeline: Pipeline | None = None
     renderer = avatar_writer = side_writer = None
@@ -176,6 +187,10 @@ def run(
         with src:
             fps = float(src.fps)
             behaviours.start(fps)
+            if config.physics.enabled:
+                physics = PhysicsStage(avatar, fps=fps, config=config.physics, scene=config.scene)
+            scene_model = physics.model if physics is not None else avatar.model  # the desk shows
+            data = mujoco.MjData(scene_model)
             total = None if live else getattr(src, "frame_count_hint", None)
             frames_iter = iter(src)
             while max_frames is None or len(observations) < max_frames:
@@ -195,7 +210,7 @@ def run(
                         pipeline.mapping.adopt_calibration(calibration)
                     if render:
                         size = avatar_size or _avatar_size(height)
-                        renderer = AvatarRenderer(avatar.model, RenderSettings(*size))
+                        renderer = AvatarRenderer(scene_model, RenderSettings(*size))
                         avatar_writer = Mp4Writer(out / "avatar.mp4", fps=fps, size=size)
                         side_w = _left_panel_width(width, height, size[1]) + size[0]
                         side_writer = Mp4Writer(out / "side_by_side.mp4", fps=fps, size=(side_w, size[1]))
@@ -209,11 +224,18 @@ def run(
                 pose_frames.append(pose)
                 t_mix = time.perf_counter()
                 mixed = behaviours.mix(pose, obs)
+                t_physics = time.perf_counter()
+                if physics is not None:
+                    reference_poses.append(mixed)
+                    mixed = physics.step(mixed, drive=behaviours.arm_drive(pose)).qpos
+                physics_s = time.perf_counter() - t_physics
                 mixed_poses.append(mixed)
                 if on_frame is not None:
                     on_frame(pose.time_s, mixed)
                 t3 = time.perf_counter()
-                stage_ms["behaviours"].append((t3 - t_mix) * 1e3)
+                stage_ms["behaviours"].append((t3 - t_mix - physics_s) * 1e3)
+                if physics is not None:
+                    stage_ms["physics"].append(physics_s * 1e3)
                 if renderer is not None:
                     data.qpos[:] = mixed
                     mujoco.mj_kinematics(avatar.model, data)
@@ -277,9 +299,16 @@ def run(
         render,
         tracker.config.head_motion.nick_cue,
     )
+    summary["physics"] = physics.report() if physics is not None else {"enabled": False}
     _write_json(out / "summary.json", summary)
     return RunResult(
-        out_dir=out, frames=len(observations), fps=fps, poses=poses, pose_frames=pose_frames, summary=summary
+        out_dir=out,
+        frames=len(observations),
+        fps=fps,
+        poses=poses,
+        pose_frames=pose_frames,
+        summary=summary,
+        reference_poses=np.array(reference_poses) if physics is not None else None,
     )
 
 
@@ -319,6 +348,10 @@ class BehaviourLayers:
         self.mixer = BehaviourMixer(avatar, idle=IdleSettings(seed=seed))
         for gesture, at_s in gestures:
             self.mixer.trigger(gesture, at_s)
+        self._gestures = list(gestures)
+        self._arm_joints = {
+            side: np.array([j.side == side for j in avatar.joints], dtype=bool) for side in SIDES
+        }
         if expression is not None:
             self.mixer.set_expression(*expression)
         self.viseme_faps = viseme_faps
@@ -346,6 +379,18 @@ class BehaviourLayers:
             faps = self.viseme_faps[self._frame]
         self._frame += 1
         return self.mixer.mix(pose.time_s, live_qpos=pose.qpos, live_parts=parts, viseme_faps=faps)
+
+    def arm_drive(self, pose: PoseFrame) -> dict[str, bool]:
+        """Per side, whether something drives that arm this frame: a tracked hand or a gesture.
+
+        The physics releases an arm that nothing drives (:class:`retarget.physics.PhysicsStage`).
+        """
+        playing = [g.animated for g, at in self._gestures if at <= pose.time_s <= at + g.duration_s]
+        return {
+            side: pose.targets[side] is not None
+            or any(bool(np.any(mask & self._arm_joints[side])) for mask in playing)
+            for side in SIDES
+        }
 
     def close(self) -> None:
         """Stop the microphone, if any (idempotent)."""
