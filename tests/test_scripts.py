@@ -105,3 +105,16 @@ def test_eval_head_pose_reads_turn_and_nick_from_a_rotation_with_the_trackers_si
     assert np.allclose(back, [0, 0, 0, 10, 5, 2.5, 1.25, 0.625])
     assert math.isnan(eval_head_pose.correlation(np.ones(5), np.arange(5.0)))
     assert eval_head_pose.correlation(np.arange(5.0), -np.arange(5.0)) == pytest.approx(-1.0)
+
+
+def test_bench_pipeline_reports_the_physics_stage(shared_data):
+    result = run_script(
+        "bench_pipeline.py", "--data", str(shared_data / "video"), "--clips", "SOUP.mp4", "--max-frames", "5"
+    )
+    assert result.returncode == 0, result.stderr
+    lines = [line.replace("no render", "no_render") for line in result.stdout.splitlines()]
+    header = next(line.split() for line in lines if line.startswith("clip"))
+    rows = [line.split() for line in lines if line.startswith("SOUP.mp4")]
+    assert [row[1] for row in rows] == ["no_render", "640x480"]
+    assert all(float(row[header.index("physics")]) > 0 for row in rows)  # physics median [ms]
+    assert all("% of" in line for line in lines if line.startswith("SOUP.mp4"))  # share of MediaPipe's time
