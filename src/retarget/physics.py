@@ -195,7 +195,7 @@ class PhysicsStage:
         self._rne = np.zeros(m.nv)
         self._site = {side: m.site(HAND_POINT_SITES[side]).id for side in SIDES}
         self.metrics = PhysicsMetrics(fps=fps, sides=SIDES)
-        self._previous: npt.NDArray[np.float64] | None = None
+        self._started = False
         self._velocity = np.zeros(len(self._act_q))
         self._target = np.zeros(len(self._act_q))  # the servos' target (the rate-limited reference)
         self._ramp = dict.fromkeys(SIDES, 1.0)
@@ -215,7 +215,7 @@ class PhysicsStage:
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = q
         mujoco.mj_forward(self.model, self.data)
-        self._previous = q
+        self._started = True
         self._target = q[self._act_q].copy()
         self._velocity[:] = 0.0
         self._ramp = {side: 1.0 if (drive or {}).get(side, True) else 0.0 for side in SIDES}
@@ -245,7 +245,7 @@ class PhysicsStage:
         for side in SIDES:  # an arm is released on tracking loss: never before it was first driven
             self._ever_driven[side] |= wanted[side]
             wanted[side] |= not self._ever_driven[side]
-        if self._previous is None:
+        if not self._started:
             self.reset(ref, drive=wanted)
             frame = PhysicsFrame(self._shown(ref), dict(self._ramp), 0.0, 0)
             self._measure(ref, frame, wanted, time.perf_counter() - t0)
@@ -273,8 +273,9 @@ class PhysicsStage:
         acceleration = np.clip((velocity - self._velocity) / T, -self._peak_accel, self._peak_accel)
         self._target = target
         self._velocity = velocity
-        self._previous = ref
-        feedforward = weight * self._feedforward(ref, velocity, acceleration)
+        pose = ref.copy()
+        pose[self._act_q] = target  # where the servos are headed this frame
+        feedforward = weight * self._feedforward(pose, velocity, acceleration)
         inertia = d.M[self._diagonal]  # effective inertia in the current pose (the last forward pass)
         kp = weight * inertia * self._omega**2
         kv_servo = weight * inertia * 2.0 * c.damping_ratio * self._omega
@@ -301,13 +302,20 @@ class PhysicsStage:
 
     def _feedforward(
         self,
-        ref: npt.NDArray[np.float64],
+        pose: npt.NDArray[np.float64],
         velocity: npt.NDArray[np.float64],
         acceleration: npt.NDArray[np.float64],
     ) -> npt.NDArray[np.float64]:
-        """Inverse dynamics (``mj_rne``) on the reference: the torque that would move it as it moves."""
+        """Inverse dynamics (``mj_rne``) on the servos' target: the torque that moves it as it moves.
+
+        Args:
+            pose: (nq,) the target pose [rad, m].
+            velocity: (n_actuators,) the actuated joints' target velocity [rad/s].
+            acceleration: (n_actuators,) their target acceleration [rad/s^2] (used by
+                ``Feedforward.INVERSE_DYNAMICS`` only).
+        """
         m, rd = self.model, self._ref_data
-        rd.qpos[:] = ref
+        rd.qpos[:] = pose
         rd.qvel[:] = 0.0
         rd.qacc[:] = 0.0
         mode = self.config.feedforward
