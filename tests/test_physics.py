@@ -493,6 +493,32 @@ def test_cli_no_physics_and_play_physics(tmp_path, shared_data, capsys):
     assert (tmp_path / "p.mp4").stat().st_size > 0
 
 
+def test_the_videos_show_the_desk(tmp_path, shared_data):
+    """With a desk the run renders the simulated scene: the desk is in the avatar video's frames."""
+    import cv2
+
+    config = RunConfig(scene=SceneConfig(desk=True, desk_distance_m=0.15))
+    run(
+        shared_data / "video/SOUP.mp4",
+        tmp_path / "desk",
+        config=config,
+        max_frames=12,
+        avatar_size=(320, 240),
+    )
+    plain = run(shared_data / "video/SOUP.mp4", tmp_path / "plain", max_frames=12, avatar_size=(320, 240))
+    frames = []
+    for folder in ("desk", "plain"):
+        capture = cv2.VideoCapture(str(tmp_path / folder / "avatar.mp4"))
+        ok, frame = capture.read()
+        capture.release()
+        assert ok
+        frames.append(frame.astype(float))
+    desk = np.array(load_toml(avatar_model_dir() / "avatar.toml")["looks"]["desk"][:3])[::-1] * 255  # BGR
+    near_desk = [int(np.sum(np.linalg.norm(f - desk, axis=2) < 25)) for f in frames]
+    assert near_desk[0] > 20 * max(near_desk[1], 1), near_desk  # desk-coloured pixels only with the desk
+    assert plain.summary["physics"]["desk"] is False
+
+
 def test_a_gesture_drives_an_untracked_arm(avatar):
     """A gesture on an arm the tracker does not see keeps that arm driven (not released)."""
     from retarget.behaviours import load_gesture

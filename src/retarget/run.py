@@ -238,7 +238,7 @@ def run(
                     stage_ms["physics"].append(physics_s * 1e3)
                 if renderer is not None:
                     data.qpos[:] = mixed
-                    mujoco.mj_kinematics(avatar.model, data)
+                    mujoco.mj_kinematics(scene_model, data)
                     panel = renderer.render(data, avatar_camera)
                     avatar_writer.write(panel)  # type: ignore[union-attr]
                     overlay = draw_overlay(image, obs, tracker.debug)
