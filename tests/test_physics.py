@@ -254,8 +254,9 @@ def _check_random_targets(avatar, n: int, seed: int) -> None:
 
 def test_random_targets_leave_no_hand_inside_the_body(avatar):
     """A seeded share of the 10,000 below. Measured on those 10,000 (half of them through the body):
-    every hand ended at most 2.1 mm inside the body; on their way, hands that hit the body at 5-7
-    m/s went up to 12 mm in within one 2 ms step before the contact pushed them out."""
+    every hand ended at most 2.5 mm inside the body; on their way, hands that hit the body at 5-7
+    m/s went up to 5.2 mm in within a 2 ms step before the contact pushed them out (at a 4 ms
+    timestep one of 2,000 ended 7.8 mm inside)."""
     _check_random_targets(avatar, RANDOM_TARGETS_DEFAULT, seed=7)
 
 
