@@ -81,7 +81,13 @@ def table(scores: dict[str, ClipScore]) -> str:
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for name, s in scores.items():
-        cells = [name, str(s.frames), _pct(s.head.recall), _pct(s.head.false_positive_rate), _err(s.head.error_pct)]
+        cells = [
+            name,
+            str(s.frames),
+            _pct(s.head.recall),
+            _pct(s.head.false_positive_rate),
+            _err(s.head.error_pct),
+        ]
         for side in ("right", "left"):
             h = s.hands[side]
             cells += [_pct(h.coverage), _err(h.error_pct), _pct(h.ghost_rate)]
@@ -156,7 +162,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: done", file=sys.stderr)
     print(table(scores))
     if speed:
-        print("\ntracking ms per frame (mean, this run): " + ", ".join(f"{k} {v:.2f}" for k, v in speed.items()))
+        print(
+            "\ntracking ms per frame (mean, this run): " + ", ".join(f"{k} {v:.2f}" for k, v in speed.items())
+        )
     payload: dict = {"clips": {k: asdict(v) for k, v in scores.items()}}
     if args.hagrid:
         boxes = hagrid(args.data, config, args.still_frames)

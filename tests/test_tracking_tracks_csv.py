@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -10,6 +11,7 @@ import pytest
 from tracking import (
     TRACKS_HEADER,
     Box,
+    FaceStatus,
     HandObservation,
     HeadObservation,
     Observation,
@@ -57,8 +59,25 @@ def test_header_and_empty_cells(tmp_path: Path) -> None:
         "frame,time_s,head_x,head_y,right_hand_x,right_hand_y,left_hand_x,left_hand_y,turn_deg,nick_deg"
     )
     assert lines[1].split(",")[6:8] == ["", ""]  # the lost left hand
-    assert lines[1].endswith("tracked,lost,tracked")
-    assert lines[3] == "2,0.080000,,,,,,,,,lost,lost,lost"  # nothing known while searching
+    assert lines[1].endswith("tracked,lost,tracked,no_face")
+    assert lines[3] == "2,0.080000,,,,,,,,,lost,lost,lost,no_face"  # nothing known while searching
+
+
+def test_face_status_round_trips_and_old_files_still_read(tmp_path: Path) -> None:
+    obs = [dataclasses.replace(o, face_status=FaceStatus.TOO_DARK) for o in observations()]
+    rows = read_tracks_csv(write_tracks_csv(tmp_path / "tracks.csv", obs))
+    assert [r.face_status for r in rows] == [FaceStatus.TOO_DARK] * 3
+    old = tmp_path / "old.csv"  # 12 columns, as written before the face detector
+    lines = (tmp_path / "tracks.csv").read_text().splitlines()
+    old.write_text("\n".join(line.rsplit(",", 1)[0] for line in lines) + "\n")
+    rows = read_tracks_csv(old)
+    assert [r.face_status for r in rows] == [FaceStatus.UNCHECKED, FaceStatus.UNCHECKED, FaceStatus.NO_FACE]
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join([lines[0], lines[1].rsplit(",", 1)[0] + ",cross_eyed"]) + "\n")
+    with pytest.raises(
+        TracksFormatError, match=r"bad.csv:2: column 'face_status': unknown status 'cross_eyed'"
+    ):
+        read_tracks_csv(bad)
 
 
 def test_round_trip(tmp_path: Path) -> None:

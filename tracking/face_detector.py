@@ -126,7 +126,7 @@ box reaches from the brows to below the mouth. Measured against MediaPipe's face
 0.11 (median per clip) on eight shared clips, 0.07 on the 26 HaGRID photos it finds [-]."""
 
 
-def face_centre(face: "FaceDetection") -> tuple[float, float]:
+def face_centre(face: FaceDetection) -> tuple[float, float]:
     """The centre of a detected face [px] (:data:`FACE_CENTRE_BELOW`)."""
     cx, cy = face.box.center
     return (cx, cy + FACE_CENTRE_BELOW * face.box.width)
@@ -195,10 +195,10 @@ class FaceDetector:
             return []
         scale = min(1.0, c.window_px / lo)
         view = frame_bgr[box.y0 : box.y1, box.x0 : box.x1]
-        grey = cv2.cvtColor(view, cv2.COLOR_BGR2GRAY)
+        grey = np.asarray(cv2.cvtColor(view, cv2.COLOR_BGR2GRAY), np.uint8)
         if scale < 1.0:
             size = (max(1, round(box.width * scale)), max(1, round(box.height * scale)))
-            grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
+            grey = np.asarray(cv2.resize(grey, size, interpolation=cv2.INTER_AREA), np.uint8)
         min_px = max(20, int(lo * scale))
         max_px = max(min_px, int(np.ceil(hi * scale)))
         found = self._run(self._frontal, grey, min_px, max_px, flip=False)
@@ -230,7 +230,8 @@ class FaceDetector:
         )
         out = []
         w_img = image.shape[1]
-        for (x, y, w, h), weight in zip(np.asarray(rects).reshape(-1, 4), np.asarray(weights).ravel()):
+        boxes, levels = np.asarray(rects).reshape(-1, 4), np.asarray(weights).ravel()
+        for (x, y, w, h), weight in zip(boxes, levels, strict=True):
             x = w_img - x - w if flip else x
             out.append(((int(x), int(y), int(w), int(h)), float(weight)))
         return out

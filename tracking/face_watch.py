@@ -93,8 +93,9 @@ class FaceWatch:
         self.reset()
 
     def reset(self, *, forget_face: bool = True) -> None:
-        """No face tracked; the next search runs at once. ``forget_face=False`` keeps the last face
-        width (the person was lost, not replaced).
+        """No face tracked; the next search runs at once.
+
+        ``forget_face=False`` keeps the last face width (the person was lost, not replaced).
         """
         if forget_face or not hasattr(self, "face_width_px"):
             self.face_width_px = 0.0
@@ -108,7 +109,9 @@ class FaceWatch:
         self.status = FaceStatus.NO_FACE
 
     # ----------------------------------------------------------------------------- detector
-    def search(self, frame_bgr: npt.NDArray[np.uint8], proposals: list[Box] | None = None) -> FaceDetection | None:
+    def search(
+        self, frame_bgr: npt.NDArray[np.uint8], proposals: list[Box] | None = None
+    ) -> FaceDetection | None:
         """A new face, once the detector has seen it twice (else None).
 
         A face found by a whole-frame search (every ``search_every`` frames) or near a proposal
@@ -122,13 +125,13 @@ class FaceWatch:
             proposals: boxes where the last face may be now [px], or None.
         """
         if self._candidate is not None:
-            candidate = self._candidate
+            pending = self._candidate
             found = self._around(
                 frame_bgr,
-                candidate.box,
-                float(candidate.box.width),
-                scan_min_px=candidate.scan_min_px,
-                profile=candidate.profile,
+                pending.box,
+                float(pending.box.width),
+                scan_min_px=pending.scan_min_px,
+                profile=pending.profile,
             )
             if found is not None:
                 self._candidate = None
@@ -138,7 +141,7 @@ class FaceWatch:
             if self._candidate_age >= PROBATION_FRAMES:
                 self._candidate = None
             return None
-        candidate = self._scheduled(frame_bgr)
+        candidate: FaceDetection | None = self._scheduled(frame_bgr)
         if candidate is None and proposals:
             for box in proposals[:MAX_PROPOSALS]:
                 candidate = self._around(frame_bgr, box, self.face_width_px)
@@ -289,8 +292,8 @@ class FaceWatch:
 
 def _background(small_bgr: npt.NDArray[np.uint8], factor: int, person: list[Box]) -> npt.NDArray[np.float64]:
     """The background's chromaticity histogram: the sub-sampled frame outside the person's boxes."""
-    keep = np.ones(small_bgr.shape[:2], bool)
-    h, w = keep.shape
+    h, w = small_bgr.shape[:2]
+    keep = np.ones((h, w), bool)
     for box in person:
         grown = box.expanded(0.25 * box.width, 0.25 * box.height)
         x0, y0 = max(grown.x0 // factor, 0), max(grown.y0 // factor, 0)

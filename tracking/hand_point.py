@@ -258,8 +258,10 @@ def _principal_axis(xs: npt.NDArray[np.float64], ys: npt.NDArray[np.float64]) ->
 
 
 def _leaves_frame(box: Box, frame_size: tuple[int, int] | None, hand_length_px: float) -> bool:
-    """True when a region at least ``EXIT_LENGTH`` hand lengths long runs into the frame's border:
-    a forearm whose hand is out of view, not a hand alone."""
+    """True when a region at least ``EXIT_LENGTH`` hand lengths long runs into the frame's border.
+
+    That is a forearm whose hand is out of view, not a hand alone.
+    """
     if frame_size is None:
         return False
     width, height = frame_size
@@ -333,7 +335,9 @@ def hand_point(
         The :class:`HandPart`: its centroid, box and area.
     """
     box = region.box
-    if box.width**2 + box.height**2 <= hand_length_px**2 and not _leaves_frame(box, frame_size, hand_length_px):
+    if box.width**2 + box.height**2 <= hand_length_px**2 and not _leaves_frame(
+        box, frame_size, hand_length_px
+    ):
         return HandPart(region.centroid, box, region.area_px)
     if root is not None and _known(root) and box.distance_to(*root) > STALE_ROOT * hand_length_px:
         root = None  # the arm's body end of an earlier region (another arm, or two merged): not this one

@@ -83,14 +83,7 @@ class HandTracks:
         # an arm that leaves the frame at its hand end: the adaptive modes report its visible end as
         # OCCLUDED (the hand is behind the frame's edge), the paper's mode as TRACKED
         self._cut_state = TargetState.OCCLUDED if config.skin.mode != "fixed" else TargetState.TRACKED
-        self.skin_head_width_px = 0.0
         self.reset()
-
-    def head_width(self, head: Track) -> float:
-        """The head width the hand rules are scaled by [px]: the width of the head's skin region
-        (the paper's head box) when the tracker gives one (its head box then comes from the face
-        detector), else the head box's."""
-        return self.skin_head_width_px if self.skin_head_width_px > 0 else float(head.box.width)
 
     def reset(self) -> None:
         """Both hands LOST."""
@@ -206,7 +199,7 @@ class HandTracks:
         track = self.tracks[side]
         reach = 2.0 * blob_map.factor
         if track.state is TargetState.OCCLUDED:  # coming off the face: the wrist may be dark
-            reach = max(reach, TOUCH_REACH * self.config.motion.hand_length * self.head_width(head))
+            reach = max(reach, TOUCH_REACH * self.config.motion.hand_length * head.box.width)
         if head_label and self._touches(blob_map, part.box, head_label, reach):
             regions = self._update_on_face(frame, blob_map, side, [blob.label, head_label], head, skin)
             return regions[0] if regions else region
@@ -348,8 +341,8 @@ class HandTracks:
         track = self.tracks[side]
         return hand_point(
             region,
-            shoulder_point(_xy(head), self.head_width(head), side, self.config.motion),
-            self.config.motion.hand_length * max(self.head_width(head), 1),
+            shoulder_point(_xy(head), head.box.width, side, self.config.motion),
+            self.config.motion.hand_length * max(head.box.width, 1),
             predicted=track.predicted_point() if predicted and track.active else None,
             root=self.roots[side] if predicted and track.active else None,
             frame_size=self._frame_size,

@@ -85,8 +85,8 @@ class SceneMotion:
         largest = np.maximum(np.maximum(diff[..., 0], diff[..., 1]), diff[..., 2])
         _, fg = cv2.threshold(largest, self.config.threshold, 255, cv2.THRESH_BINARY)
         self._foreground = np.asarray(fg, np.uint8)
-        learn = np.full(frame.shape[:2], 255, np.uint8)
-        h, w = learn.shape
+        h, w = small_bgr.shape[:2]
+        learn = np.full((h, w), 255, np.uint8)
         for box in targets:
             x0, y0 = max(box.x0 // factor, 0), max(box.y0 // factor, 0)
             x1, y1 = min(-(-box.x1 // factor), w), min(-(-box.y1 // factor), h)

@@ -36,16 +36,24 @@ _Bounds = tuple[tuple[int, int, int], tuple[int, int, int]]
 
 SKIN_MODES = ("fixed", "adaptive", "auto")
 """``fixed``: the paper's cloud and colour-only initialisation. ``adaptive``: the face detector finds
-the person and the skin colour is learned from their face (:mod:`tracking.skin_model`). ``auto``
-(default): adaptive, but the fixed cloud where the face's skin cannot be learned (too few skin
-pixels, too dark)."""
+the person and the skin colour is learned from their face (:mod:`tracking.skin_model`); the fixed
+cloud only until a face gave enough skin pixels to learn from. ``auto`` (default): adaptive, and when
+no face was detected for ``AUTO_FALLBACK_S`` the paper's colour initialisation may start too (the head
+is reported UNCHECKED until the detector sees it)."""
 
 
 class SkinClassifier(Protocol):
     """What blob recognition and region growing need of a skin model (fixed or learned)."""
 
-    open_px: int
-    close_px: int
+    @property
+    def open_px(self) -> int:
+        """Opening kernel of the sub-sampled mask [small px]."""
+        ...
+
+    @property
+    def close_px(self) -> int:
+        """Closing kernel of the sub-sampled mask [small px]."""
+        ...
 
     def mask(self, image_bgr: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
         """(h, w) uint8 mask of a BGR image, 255 = skin."""

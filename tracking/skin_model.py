@@ -203,8 +203,10 @@ FINE_BINS = 256
 
 @functools.lru_cache(maxsize=1)
 def _bin_colours() -> tuple[npt.NDArray[np.intp], npt.NDArray[np.float64]]:
-    """For each of the 64^3 BGR bins (flattened in (B, G, R) order): the flat index of its centre's
-    chromaticity in the ``FINE_BINS`` x ``FINE_BINS`` table, and its luma [code value].
+    """Per 64^3 BGR bin (flattened in (B, G, R) order): its fine chromaticity bin and its luma.
+
+    Returns the flat index of the bin centre's chromaticity in the ``FINE_BINS`` x ``FINE_BINS``
+    table, and the centre's luma [code value].
     """
     centre = np.arange(_BINS, dtype=np.float64) * _STEP + (_STEP - 1) / 2.0
     b, g, r = np.meshgrid(centre, centre, centre, indexing="ij")

@@ -46,7 +46,7 @@ from tracking.association import MatchKind, match_hands
 from tracking.blobs import Blob, BlobMap, Region, grow_region, recognise_blobs, subsample, subsample_factor
 from tracking.box import Box
 from tracking.config import TrackerConfig
-from tracking.face_detector import FACE_CENTRE_BELOW, FaceDetection, face_centre
+from tracking.face_detector import FaceDetection, face_centre
 from tracking.face_watch import FaceWatch
 from tracking.features import FaceFeatureTracker, FeatureStep, column_median
 from tracking.frames import check_frame, is_too_small
@@ -75,26 +75,6 @@ and hair), sideways, below (chin and neck) [face widths]."""
 
 ARM_LENGTH = 1.5
 """A blob at least this many hand lengths across joins an arm (a bare forearm or arm) [-]."""
-
-FACE_HEAD_BOX = False
-
-HEAD_BOUND = (1.0, 1.3, 0.05)
-"""The skin head box is cut to this many face-box widths wide and tall around the face, its centre
-this many widths above the face box's [-]."""
-HEAD_BOX = (0.9, 1.3, 0.12)
-"""The head box of a detected face: this many face-box widths wide and tall, its centre this many
-widths above the face box's (the forehead): about the paper's skin head box, whose width is 0.83-0.97
-face-box widths (medians on five clips and the synthetic operator) and height 1.3 widths, without
-the hair, walls or arms a skin region can take in [-]."""
-
-
-def _head_box_of_face(face_box: Box) -> Box:
-    """The head box of a face box (:data:`HEAD_BOX`) [px]."""
-    wide, tall, up = HEAD_BOX
-    cx, cy = face_box.center
-    width = float(face_box.width)
-    return Box.from_center(cx, cy - up * width, wide * width, tall * width)
-
 
 FACE_BLOB_AREA = (0.25, 2.5)
 """After a loss, skin blobs of the learned colour with this many (last face width)^2 of area are where
@@ -232,8 +212,10 @@ class Tracker:
 
     # ----------------------------------------------------------------------------- set-up
     def _restart(self, *, forget_person: bool = True) -> None:
-        """Start searching again; ``forget_person=False`` (the head was lost) keeps the learned skin
-        and the face size, so the same person is found again by colour and confirmed by the detector.
+        """Start searching again.
+
+        ``forget_person=False`` (the head was lost) keeps the learned skin and the face size, so the
+        same person is found again by colour and confirmed by the detector.
         """
         self._head = Track()
         self._hands.reset()
@@ -246,7 +228,6 @@ class Tracker:
             self._skin: SkinClassifier = self.config.skin
             self._learned: LearnedSkin | None = None
         self._face_checked = False
-        self._hands.skin_head_width_px = 0.0
         self._face_c = (math.nan, math.nan)
         self._face_mean = (math.nan, math.nan)
         self._head_size = (0.0, 0.0)
@@ -280,7 +261,10 @@ class Tracker:
     def _learn(
         self, frame: npt.NDArray[np.uint8], face_box: Box, small: npt.NDArray[np.uint8], factor: int
     ) -> None:
-        """Learn (or update) the skin model from a detected face; auto keeps the fixed cloud without one."""
+        """Learn (or update) the skin model from a detected face.
+
+        Without enough face skin to learn from, the fixed cloud stays.
+        """
         assert self._watch is not None
         person = [t.region_box for t in self._hands.tracks.values() if t.active]
         cfg = self.config.skin
@@ -288,10 +272,7 @@ class Tracker:
             frame, face_box, small, factor, person, self._learned, open_px=cfg.open_px, close_px=cfg.close_px
         )
         self._learned = learned
-        usable = learned is not None and not (
-            self._mode == "auto" and self._watch.rate(face_box, frame) is FaceStatus.TOO_DARK
-        )
-        self._skin = learned if usable and learned is not None else self.config.skin
+        self._skin = learned if learned is not None else self.config.skin
 
     def _start_on_face(self, frame: npt.NDArray[np.uint8], blob_map: BlobMap, face: FaceDetection) -> None:
         """Start head tracking on a detected face, and the hands on plausible blobs."""
@@ -306,9 +287,10 @@ class Tracker:
         )
 
     def _face_centre(self) -> tuple[float, float]:
-        """The reported face centre [px]: where the detector put it, carried from frame to frame by the
-        facial features' median motion (adaptive modes, once a face was detected); else the mean of
-        the face's skin pixels.
+        """The reported face centre [px].
+
+        Where the detector put it, carried from frame to frame by the facial features' median
+        motion (adaptive modes, once a face was detected); else the mean of the face's skin pixels.
         """
         if self._watch is None or not self._face_checked or not math.isfinite(self._face_c[0]):
             x, y = (float(v) for v in self._head.point)
@@ -401,12 +383,10 @@ class Tracker:
             )
         if region.is_empty:
             return False
-        box = self._head_box_of(region.box) if face_box is None or not FACE_HEAD_BOX else _head_box_of_face(face_box)
+        box = self._head_box_of(region.box)
         face = region.within(box)
         if face.is_empty:
             return False
-        if face_box is not None:
-            self._hands.skin_head_width_px = float(self._head_box_of(region.box).width)
         mean, area = face.centroid, face.area_px
         self._features.reset()
         count = self._features.prepare(frame, box, face)
@@ -534,13 +514,8 @@ class Tracker:
         head.missed = 0
         self._regions.append(region)
         alpha = cfg.velocity_smoothing
-        face_box = self._face_head_box()
-        skin_box = self._head_box_of(region.box)
-        bound = self._head_bound()
-        if bound is not None:  # hair, a wall or a shoulder of the face's colour cannot widen it
-            skin_box = skin_box.intersection(bound)
-        measured = face_box if face_box is not None else skin_box
-        if not contact and face_box is None and not self._plausible_head_size(measured):
+        measured = self._head_box_of(region.box)
+        if not contact and not self._plausible_head_size(measured):
             contact = True  # an arm or hand merged with the head's blob: keep the size
         if not contact and region.within(self._smoothed_head_box(measured, keep=True)).is_empty:
             contact = True  # no face skin inside the head box: hold it
@@ -555,13 +530,7 @@ class Tracker:
             self._motion = self._head_motion.hold()
             self._features.prepare(frame, box, region.within(box).without(self._hands.boxes()))
         else:
-            if face_box is not None:  # the hands are scaled by the skin region's head box, as in the paper
-                box = face_box
-                width = self._hands.skin_head_width_px
-                s_ = self.config.motion.head_size_smoothing
-                self._hands.skin_head_width_px = skin_box.width if width <= 0 else (1 - s_) * width + s_ * skin_box.width
-            else:
-                box = self._smoothed_head_box(measured)
+            box = self._smoothed_head_box(measured)
             face = region.within(box)
             mean, area = face.centroid, face.area_px
             previous_mean = self._face_mean
@@ -575,23 +544,6 @@ class Tracker:
         return True
 
     # ----------------------------------------------------------------------------- helpers
-    def _head_bound(self) -> Box | None:
-        """The largest head box a detected face allows (:data:`HEAD_BOUND`), else None [px]."""
-        if self._watch is None or not self._face_checked or self._watch.face_width_px <= 0:
-            return None
-        wide, tall, up = HEAD_BOUND
-        cx, cy = self._face_c
-        width = self._watch.face_width_px
-        return Box.from_center(cx, cy - (FACE_CENTRE_BELOW + up) * width, wide * width, tall * width)
-
-    def _face_head_box(self) -> Box | None:
-        """The head box from the detector's face (adaptive modes, once a face was seen), else None."""
-        if not FACE_HEAD_BOX or self._watch is None or not self._face_checked or self._watch.face_width_px <= 0:
-            return None
-        cx, cy = self._face_c
-        width = self._watch.face_width_px
-        return _head_box_of_face(Box.from_center(cx, cy - FACE_CENTRE_BELOW * width, width, width))
-
     def _head_box_of(self, region_box: Box) -> Box:
         """The head box of a head region's bounding box: cut from the top to the largest aspect."""
         width, height = float(region_box.width), float(region_box.height)

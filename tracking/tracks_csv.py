@@ -3,13 +3,17 @@
 Columns (a header row first)::
 
     frame,time_s,head_x,head_y,right_hand_x,right_hand_y,left_hand_x,left_hand_y,turn_deg,nick_deg,
-    right_hand_state,left_hand_state,head_state
+    right_hand_state,left_hand_state,head_state,face_status
 
 - positions are image pixels [px] (x right, y down); ``head_x, head_y`` is the face centre;
 - right and left are the PERSON's (the right hand appears on the image's left in a frontal view);
 - ``turn_deg`` and ``nick_deg`` are the accumulated head angles [deg] (MPEG-4 head_yaw / head_pitch
   signs: turn > 0 = the person turns to their own left, nick > 0 = head down);
 - states are ``tracked``, ``occluded``, ``predicted`` or ``lost``;
+- ``face_status`` says what a user should know about the face (:class:`tracking.FaceStatus`): ``ok``,
+  ``no_face``, ``too_small``, ``too_dark``, ``at_border``, or ``unchecked`` (tracked by colour alone);
+  files written before it existed (12 columns) are read with ``unchecked`` where a head is known and
+  ``no_face`` elsewhere;
 - a cell is empty when the value is unknown (a LOST hand, no head).
 
 Files are written atomically: to a temporary file in the same folder, then renamed over the target.
@@ -25,7 +29,7 @@ from pathlib import Path
 
 from tracking.atomic import atomic_writer
 from tracking.exceptions import TracksFormatError
-from tracking.observation import Observation, TargetState, TrackerStatus
+from tracking.observation import FaceStatus, Observation, TargetState, TrackerStatus
 
 __all__ = [
     "TRACKS_HEADER",
@@ -49,11 +53,13 @@ TRACKS_HEADER = (
     "right_hand_state",
     "left_hand_state",
     "head_state",
+    "face_status",
 )
 """The column names, in order."""
 
 _FLOATS = TRACKS_HEADER[1:10]
-_STATES = TRACKS_HEADER[10:]
+_STATES = TRACKS_HEADER[10:13]
+_OLD_HEADER = TRACKS_HEADER[:13]
 
 
 @dataclass(frozen=True)
@@ -74,6 +80,7 @@ class TrackRow:
         right_hand_state: state of the right hand.
         left_hand_state: state of the left hand.
         head_state: state of the head.
+        face_status: what is known of the face.
     """
 
     frame: int
@@ -89,6 +96,7 @@ class TrackRow:
     right_hand_state: TargetState
     left_hand_state: TargetState
     head_state: TargetState
+    face_status: FaceStatus = FaceStatus.NO_FACE
 
 
 def row_from_observation(obs: Observation) -> TrackRow:
@@ -112,6 +120,7 @@ def row_from_observation(obs: Observation) -> TrackRow:
         right_hand_state=obs.right_hand.state,
         left_hand_state=obs.left_hand.state,
         head_state=obs.head.state if head_known else TargetState.LOST,
+        face_status=obs.face_status,
     )
 
 
@@ -143,6 +152,7 @@ def write_tracks_csv(path: str | Path, rows: Iterable[Observation | TrackRow]) -
                     _cell(row.turn_deg, 3),
                     _cell(row.nick_deg, 3),
                     *(getattr(row, name).value for name in _STATES),
+                    row.face_status.value,
                 ]
             )
     return path
@@ -169,16 +179,18 @@ def read_tracks_csv(path: str | Path) -> list[TrackRow]:
     except OSError as err:
         raise TracksFormatError(path, None, f"cannot be read: {err}") from err
     states = {s.value: s for s in TargetState}
+    statuses = {s.value: s for s in FaceStatus}
     rows: list[TrackRow] = []
     with fh:
         reader = csv.reader(fh)
         header = next(reader, None)
-        if header is None or tuple(header) != TRACKS_HEADER:
+        if header is None or tuple(header) not in (TRACKS_HEADER, _OLD_HEADER):
             raise TracksFormatError(path, 1, f"expected the header {','.join(TRACKS_HEADER)}, got {header}")
+        columns = tuple(header)
         for line, cells in enumerate(reader, start=2):
-            if len(cells) != len(TRACKS_HEADER):
-                raise TracksFormatError(path, line, f"expected {len(TRACKS_HEADER)} cells, got {len(cells)}")
-            record = dict(zip(TRACKS_HEADER, cells, strict=True))
+            if len(cells) != len(columns):
+                raise TracksFormatError(path, line, f"expected {len(columns)} cells, got {len(cells)}")
+            record = dict(zip(columns, cells, strict=True))
             try:
                 frame = int(record["frame"])
             except ValueError:
@@ -195,11 +207,17 @@ def read_tracks_csv(path: str | Path) -> list[TrackRow]:
                         f"column {name!r}: unknown state {record[name]!r}; valid: {sorted(states)}",
                     )
                 parsed[name] = states[record[name]]
-            rows.append(
-                TrackRow(
-                    frame,
-                    *(values[name] for name in _FLOATS),  # type: ignore[arg-type]
-                    *(parsed[name] for name in _STATES),
-                )
-            )
+            if "face_status" in record:
+                if record["face_status"] not in statuses:
+                    raise TracksFormatError(
+                        path,
+                        line,
+                        f"column 'face_status': unknown status {record['face_status']!r}; "
+                        f"valid: {sorted(statuses)}",
+                    )
+                status = statuses[record["face_status"]]
+            else:  # a file of 12 columns, written before the face detector
+                head_known = parsed["head_state"] is not TargetState.LOST
+                status = FaceStatus.UNCHECKED if head_known else FaceStatus.NO_FACE
+            rows.append(TrackRow(frame, **values, **parsed, face_status=status))  # type: ignore[arg-type]
     return rows

@@ -106,9 +106,11 @@ _REST = ("rest", ((0.0, DEFAULT_SCRIPT[0][1][0][1]), (0.8, DEFAULT_SCRIPT[0][1][
 SCENE_SCRIPT: tuple[tuple[str, tuple[Keyframe, ...]], ...] = (_REST, _WAVE, _TURNS, _NODS, _POINT, _REST)
 """The scenes' script (9.6 s): rest, wave, head turns, head nods, pointing, rest."""
 
-FACE_CAMERA = {"pos": (0.0, -0.95, 1.95), "tilt_down_deg": 30.0, "fovy_deg": 45.0}
-"""The close-up webcam [m, deg]: the paper's view from above, nearer and narrower, so the head and
-shoulders fill it; hands at rest are below the view, a waving hand comes in."""
+FACE_CAMERA_POS_M = (0.0, -0.95, 1.95)
+FACE_CAMERA_TILT_DEG = 30.0
+FACE_CAMERA_FOVY_DEG = 45.0
+"""The close-up webcam [m, deg, deg]: the paper's view from above, nearer and narrower, so the head
+and shoulders fill it; hands at rest are below the view, a waving hand comes in."""
 
 DESK = {"top_z_m": 1.02, "front_y_m": -0.75, "back_y_m": -0.22, "half_width_m": 0.7, "thickness_m": 0.03}
 """The desk in front of the person [m]: its top just under the hands at rest."""
@@ -228,13 +230,12 @@ def build_scene_avatar(condition: SceneCondition, *, seed: int = 0, avatar: Avat
     headlight = spec.visual.headlight
     headlight.ambient = list(np.clip(np.asarray(headlight.ambient) * light, 0, 1))
     headlight.diffuse = list(np.clip(np.asarray(headlight.diffuse) * light, 0, 1))
-    cam = FACE_CAMERA
-    tilt = np.radians(float(cam["tilt_down_deg"]))
+    tilt = np.radians(FACE_CAMERA_TILT_DEG)
     spec.worldbody.add_camera(
         name="face",
-        pos=list(cam["pos"]),
+        pos=list(FACE_CAMERA_POS_M),
         xyaxes=[1, 0, 0, 0, float(np.sin(tilt)), float(np.cos(tilt))],
-        fovy=cam["fovy_deg"],
+        fovy=FACE_CAMERA_FOVY_DEG,
     )
     model = spec.compile()
     if model.nq != avatar.model.nq:  # pragma: no cover - the scene adds no joints
