@@ -19,14 +19,26 @@ buffer, as a capture loop would (the frames are identical to a fresh ``cv2.resiz
     python scripts/bench_tracking.py --max-frames 50 --clips comprendpas.mpg
     python scripts/bench_tracking.py --clips /tmp/operator/operator.mp4   # any clip by its path
     python -m cProfile -s cumtime scripts/bench_tracking.py --sizes 640x480 --repeats 1
+    python scripts/bench_tracking.py --baseline c87989c    # A/B against another commit's tracker
+
+``--baseline REF`` extracts ``tracking/`` of a git commit (``git archive``) as a package of another
+name and tracks every decoded frame with both trackers in lockstep (the baseline, then the current
+one, on the same frame), so both see the same machine load; it prints median, p90 and mean ms per
+frame of each and their ratios. The face detector runs now and then, so the mean and the p90 show
+its cost where the median does not.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import io
 import os
 import platform
+import re
+import subprocess
 import sys
+import tarfile
 import tempfile
 import time
 from pathlib import Path
@@ -101,6 +113,53 @@ def bench_clip(path: Path, size: tuple[int, int] | None, max_frames: int | None)
     }
 
 
+def load_baseline(ref: str, folder: Path):  # noqa: ANN201 - a module
+    """``tracking`` as it was at git commit ``ref``, importable as ``tracking_baseline``."""
+    tar = subprocess.run(
+        ["git", "-C", str(REPO), "archive", ref, "tracking"], check=True, capture_output=True
+    )
+    with tarfile.open(fileobj=io.BytesIO(tar.stdout)) as archive:
+        archive.extractall(folder, filter="data")
+    package = folder / "tracking_baseline"
+    (folder / "tracking").rename(package)
+    for source in package.glob("*.py"):
+        text = re.sub(r"\btracking\.", "tracking_baseline.", source.read_text())
+        source.write_text(text.replace("from tracking import", "from tracking_baseline import"))
+    sys.path.insert(0, str(folder))
+    return importlib.import_module("tracking_baseline")
+
+
+def bench_ab(path: Path, size: tuple[int, int] | None, max_frames: int | None, baseline) -> dict:  # noqa: ANN001
+    """Track each decoded frame with the baseline's tracker, then the current one [ms per frame]."""
+    old, new = baseline.Tracker(), Tracker()
+    old_ms, new_ms = [], []
+    resized = None if size is None else np.empty((size[1], size[0], 3), np.uint8)
+    with VideoFileSource(path, threads=1) as source:
+        while max_frames is None or len(new_ms) < max_frames:
+            frame = source.read()
+            if frame is None:
+                break
+            image = frame.image
+            if resized is not None:
+                image = cv2.resize(image, size, dst=resized, interpolation=cv2.INTER_LINEAR)
+            t0 = time.perf_counter()
+            old.process(image, frame.timestamp_s)
+            t1 = time.perf_counter()
+            new.process(image, frame.timestamp_s)
+            t2 = time.perf_counter()
+            old_ms.append((t1 - t0) * 1e3)
+            new_ms.append((t2 - t1) * 1e3)
+    return {"frames": len(new_ms), "old": np.asarray(old_ms), "new": np.asarray(new_ms)}
+
+
+def _ab_row(name: str, result: dict) -> str:
+    old, new = result["old"], result["new"]
+    stats = [(np.median(a), np.percentile(a, 90), a.mean()) for a in (old, new)]
+    cells = " | ".join(f"{m:6.2f} {p:6.2f} {a:6.2f}" for m, p, a in stats)
+    ratios = " ".join(f"{n / max(o, 1e-9):5.2f}" for o, n in zip(stats[0], stats[1], strict=True))
+    return f"{name:28s} {result['frames']:6d} | {cells} | {ratios}"
+
+
 def _pin_to_one_cpu(cpu: int | None) -> str:
     """Pin this process to one CPU (Linux); returns what was done, for the table's header."""
     if cpu is None:
@@ -135,6 +194,9 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="pin the process to this CPU (Linux; default: not pinned)",
     )
+    parser.add_argument(
+        "--baseline", metavar="REF", help="A/B in lockstep against this git commit's tracking package"
+    )
     args = parser.parse_args(argv)
 
     cv2.setNumThreads(1)
@@ -157,6 +219,8 @@ def main(argv: list[str] | None = None) -> int:
         "shared); decode includes the resize where there is one; input: native, resized per frame, "
         "or h264 (a copy re-encoded at that size)"
     )
+    if args.baseline:
+        return _main_ab(args)
     header = (
         f"{'clip':28s} {'input':>7s} {'size':>9s} {'frames':>6s} | {'decode':>13s} | {'track':>13s} | "
         f"{'decode+track':>13s}"
@@ -188,6 +252,35 @@ def main(argv: list[str] | None = None) -> int:
                     f"{_cell(result['decode'])} | {_cell(result['track'])} | {_cell(result['total'])}"
                 )
     print(f"# process CPU time / wall time: {cpu / max(wall, 1e-9):.2f} (one core: at most 1.00)")
+    return 0
+
+
+def _main_ab(args: argparse.Namespace) -> int:
+    """The lockstep A/B table: the baseline commit's tracker against the current one."""
+    with tempfile.TemporaryDirectory(prefix="bench_tracking_ab_") as scratch:
+        try:
+            baseline = load_baseline(args.baseline, Path(scratch))
+        except subprocess.CalledProcessError as err:
+            print(
+                f"cannot extract tracking/ at {args.baseline}: {err.stderr.decode().strip()}", file=sys.stderr
+            )
+            return 2
+        print(f"# A/B in lockstep: tracking at {args.baseline} (baseline) then the working tree, same frames")
+        print(
+            f"{'clip':28s} {'frames':>6s} | {'baseline med p90 mean':>21s} | {'current med p90 mean':>21s} | ratio med p90 mean"
+        )
+        for name in args.clips:
+            path = Path(name) if Path(name).is_absolute() else args.data / name
+            for label in args.sizes:
+                kind, size = SIZES[label]
+                if kind == "h264":
+                    continue
+                try:
+                    result = bench_ab(path, size if kind == "resized" else None, args.max_frames, baseline)
+                except VideoSourceError as err:
+                    print(f"{name:28s} skipped: {err}")
+                    break
+                print(_ab_row(f"{name} {label}", result))
     return 0
 
 

@@ -78,8 +78,8 @@ class FaceConfig:
     max_face_frac: float = 0.9
     profile: bool = True
     min_weight: float = 0.0
-    search_every: int = 10
-    confirm_every: int = 15
+    search_every: int = 12
+    confirm_every: int = 25
     confirm_misses: int = 6
     recenter: float = 0.35
     min_face_px: int = 40

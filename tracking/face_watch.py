@@ -40,7 +40,7 @@ from tracking.skin_model import (
 
 __all__ = ["Confirmation", "FaceWatch"]
 
-CONFIRM_SIZE = (0.45, 1.8)
+CONFIRM_SIZE = (0.5, 1.8)
 """A confirming face is between these multiples of the tracked face width [-]. The lower end sets the
 scan scale: a face 2.2 windows wide is found again in 25 of the 27 HaGRID photos whose face was
 found, against 23 at 0.6 (whose scale puts the face close to the window) [-]."""
