@@ -367,8 +367,13 @@ class Tracker:
         *,
         min_features: int,
         face_box: Box | None = None,
+        keep_angles: bool = False,
     ) -> bool:
-        """Start the head on a blob (colour initialisation) or on a detected face box."""
+        """Start the head on a blob (colour initialisation) or on a detected face box.
+
+        ``keep_angles``: the head moves onto the face it already was (a re-anchor): the turn and nick
+        go on from their values instead of starting from the central view.
+        """
         if face_box is not None:
             limit = self._head_limit(face_box.center, float(face_box.width))
             counts = blob_map.label_counts(face_box)
@@ -396,7 +401,8 @@ class Tracker:
         self._head.start(mean, box, box, area)
         self._head_size = (float(box.width), float(box.height))
         self._face_mean = mean
-        self._head_motion.reset()
+        if not keep_angles:
+            self._head_motion.reset()
         self._regions.append(region)
         return True
 
@@ -451,6 +457,8 @@ class Tracker:
         if face is not None:
             self._face = face
             moved = result.face is None or self._watch.off_centre(face, centre) or not self._face_checked
+            if moved and contact:  # a hand on the face moves the detector's box too: not now
+                return
             if moved:
                 logger.debug("face detector re-anchors the head at %s", face.box.as_tuple())
                 self._learn(frame, face.box, small, blob_map.factor)
@@ -474,7 +482,7 @@ class Tracker:
             blob_map.factor,
             blob_map.small if blob_map.small is not None else subsample(frame, blob_map.factor),
         )
-        if self._start_head(frame, blob_map, None, min_features=0, face_box=face.box):
+        if self._start_head(frame, blob_map, None, min_features=0, face_box=face.box, keep_angles=True):
             self._watch.found(face, frame)
             self._face_checked = True
             self._face_c = face_centre(face)
