@@ -151,18 +151,34 @@ def test_synthetic_hand_at_the_face_is_at_the_face(synthetic_run, avatar):
 
 def test_real_signer_hands_at_the_face_do_not_jump(tmp_path, shared_data):
     """SOUP.mp4: a signer's hand in front of the face; its targets at the face's depth must stay
-    outside the avatar's head, or the arm jumps from one IK solution to another."""
-    result = run(shared_data / "video/SOUP.mp4", tmp_path, render=False)
+    outside the avatar's head, or the arm jumps from one IK solution to another.
+
+    The paper's tracker (``skin.mode = "fixed"``) drives it: its cloud takes the overexposed right
+    hand, which has no skin colour left for the default tracker to find (tests/test_tracking_criteria).
+    """
+    path = tmp_path / "paper.toml"
+    path.write_text('[skin]\nmode = "fixed"\n')
+    result = run(
+        shared_data / "video/SOUP.mp4", tmp_path / "out", config=RunConfig.from_toml(path), render=False
+    )
     assert sum(f.targets["right"] is not None for f in result.pose_frames) > 20
     assert np.abs(np.diff(result.poses, axis=0)).max() < 0.3  # rad a frame
 
 
 def _frontal_config(tmp_path):
-    """comprendpas.mpg: a frontal camera at head height, about 3 m away."""
+    """comprendpas.mpg: a frontal camera at head height, about 3 m away.
+
+    These tests hold the mapping and the IK against the recorded BAP file, with the paper's tracker
+    (``skin.mode = "fixed"``) as their input. The default tracker's face skin lies 5 px higher and
+    its head box is 5 % narrower in the calibration second (188 against 193 px, 76 against 80 px),
+    which moves the IK's split of the shrug between shoulder flexion and abduction: the left
+    shoulder flexion then correlates at 0.73 (0.83 with the paper's), the elbows at 0.92 and 0.87
+    (0.96 and 0.97), measured 2026-12-21.
+    """
     path = tmp_path / "frontal.toml"
     path.write_text(
         "[camera]\ntilt_down_deg = 0\nabove_head_m = 0.0\nfovy_deg = 40\n"
-        "distance_m = 3.0\nplane_depth_m = 2.7\n"
+        'distance_m = 3.0\nplane_depth_m = 2.7\n[skin]\nmode = "fixed"\n'
     )
     return RunConfig.from_toml(path)
 

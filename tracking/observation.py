@@ -99,11 +99,21 @@ class HeadObservation:
             of the face's skin pixels (fixed mode, or before the detector saw the face); NaN when
             LOST.
         state: how the box was obtained.
+        skin_center_px: mean of the face's skin pixels (x, y) [px], the head point of the paper's
+            mode; the avatar mapping calibrates with it (its counterpart on the avatar is the mean
+            of the face skin a camera sees). NaN when LOST.
     """
 
     box: Box = EMPTY_BOX
     face_center_px: tuple[float, float] = NAN_POINT
     state: TargetState = TargetState.LOST
+    skin_center_px: tuple[float, float] = NAN_POINT
+
+    @property
+    def skin_centre(self) -> tuple[float, float]:
+        """The mean of the face's skin pixels [px] (``face_center_px`` where none was recorded)."""
+        x, _ = self.skin_center_px
+        return self.skin_center_px if math.isfinite(x) else self.face_center_px
 
 
 LOST_HAND = HandObservation()

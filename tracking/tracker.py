@@ -588,7 +588,9 @@ class Tracker:
         head = self._head
         if not head.active:
             return Observation(index, timestamp_s, frame_size=size)
-        head_obs = HeadObservation(head.box, self._face_centre(), head.state)
+        head_obs = HeadObservation(
+            head.box, self._face_centre(), head.state, (float(head.point[0]), float(head.point[1]))
+        )
         m = self._motion
         return Observation(
             frame_index=index,

@@ -56,6 +56,9 @@ from typing import Any
 
 from retarget.exceptions import ConfigError
 from retarget.resources import load_toml
+from tracking.config import TrackerConfig
+from tracking.exceptions import ConfigError as TrackingConfigError
+from tracking.head_motion import HeadMotionConfig
 
 
 @dataclass(frozen=True)
@@ -221,13 +224,20 @@ class SceneConfig:
 
 @dataclass(frozen=True)
 class RunConfig:
-    """Everything ``retarget run`` can be told in a config file."""
+    """Everything ``retarget run`` can be told in a config file.
+
+    The tracker's sections (``[skin]``, ``[face]``, ``[skin_model]``, ``[scene_motion]``,
+    ``[blobs]``, ``[init]``, ``[motion]``, ``[features]``, ``[head_motion]``; see
+    :class:`tracking.TrackerConfig`) may stand in the same file; they make :attr:`tracker`. Without a
+    ``[head_motion]`` section the nick cue follows ``[camera] tilt_down_deg``.
+    """
 
     camera: CameraConfig = field(default_factory=CameraConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
     smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     scene: SceneConfig = field(default_factory=SceneConfig)
+    tracker: TrackerConfig | None = None
 
     @classmethod
     def from_toml(cls, path: str | Path) -> RunConfig:
@@ -238,11 +248,15 @@ class RunConfig:
                 out of range; the message names the file.
         """
         data = load_toml(Path(path))
-        sections = {f.name: f.type for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - set(sections))
+        sections = {f.name for f in dataclasses.fields(cls)} - {"tracker"}
+        tracker_sections = {f.name for f in dataclasses.fields(TrackerConfig)}
+        unknown = sorted(set(data) - sections - tracker_sections)
         if unknown:
-            raise ConfigError(f"{path}: unknown section(s) {unknown}; valid: {sorted(sections)}")
+            raise ConfigError(
+                f"{path}: unknown section(s) {unknown}; valid: {sorted(sections | tracker_sections)}"
+            )
         built: dict[str, Any] = {}
+        tracking = {name: value for name, value in data.items() if name in tracker_sections}
         for name, section_cls in (
             ("camera", CameraConfig),
             ("mapping", MappingConfig),
@@ -251,6 +265,15 @@ class RunConfig:
             ("scene", SceneConfig),
         ):
             built[name] = _section(path, name, section_cls, data.get(name, {}))
+        if tracking:
+            try:
+                tracker = TrackerConfig.from_mapping(tracking)
+            except TrackingConfigError as err:
+                raise ConfigError(f"{path}: {err}") from err
+            if "head_motion" not in tracking:  # the nick cue for this file's camera
+                head = HeadMotionConfig().for_camera(built["camera"].tilt_down_deg)
+                tracker = dataclasses.replace(tracker, head_motion=head)
+            built["tracker"] = tracker
         return cls(**built)
 
 

@@ -121,21 +121,13 @@ def avatar_face_centre(avatar: Avatar) -> npt.NDArray[np.float64]:
     return np.array(_face_skin(avatar)[:3])
 
 
-def avatar_face_point(avatar: Avatar) -> npt.NDArray[np.float64]:
-    """The avatar's face centre at rest as a face detector puts it [m]: halfway between the eyes and
-    the mouth.
+def _skin_centre(head) -> tuple[float, float]:  # noqa: ANN001 - a tracking.HeadObservation
+    """The head's face-skin centre: what :func:`avatar_face_centre` is the avatar's counterpart of.
 
-    The tracker's adaptive modes report the face's centre from the detector's box (about where
-    MediaPipe's face mesh has its mean), not the mean of the face's skin pixels, which also covers the
-    forehead: on the synthetic operator the two are 14 px apart at 640x480, and the eyes-mouth
-    midpoint is 2 px from the first (:data:`tracking.face_detector.FACE_CENTRE_BELOW`).
+    The tracker's ``face_center_px`` is the face detector's centre in its adaptive modes (nearer the
+    nose); the calibration compares like with like.
     """
-    data = avatar.new_data()
-    eyes = 0.5 * (avatar.site_position(data, "r_pupil") + avatar.site_position(data, "l_pupil"))
-    point = 0.5 * (eyes + avatar.site_position(data, "mouth_centre"))
-    # on the face's plane, as the skin-based centre is: the same depth
-    point[1] = avatar_face_centre(avatar)[1]
-    return point
+    return getattr(head, "skin_centre", head.face_center_px)
 
 
 def avatar_face_width(avatar: Avatar) -> float:
@@ -169,7 +161,6 @@ class OperatorMapping:
     size: tuple[int, int]
     _face_samples: list[npt.NDArray[np.float64]] = field(default_factory=list, init=False)
     _head_widths: list[float] = field(default_factory=list, init=False)
-    _detected: list[bool] = field(default_factory=list, init=False)
     _calibrated_at: float | None = field(default=None, init=False)
     face_w: npt.NDArray[np.float64] | None = field(default=None, init=False)
     scale: float = field(default=1.0, init=False)
@@ -180,8 +171,6 @@ class OperatorMapping:
         self._P = self._cam.P
         self._centre = np.array([(width - 1) / 2, (height - 1) / 2])
         self.avatar_face = avatar_face_centre(self.avatar)
-        self._avatar_face_skin = self.avatar_face
-        self._avatar_face_detected = avatar_face_point(self.avatar)
         self._avatar_face_m = avatar_face_width(self.avatar)
         self._hand_plane_z = self.camera.plane_depth_m - self.camera.distance_m  # < 0: nearer
         self._t0: float | None = None
@@ -200,22 +189,12 @@ class OperatorMapping:
         """Feed one frame's head (if the tracker has one) to the calibration."""
         head = obs.head
         if head.state.value != "lost":
-            status = getattr(getattr(obs, "face_status", None), "value", "unchecked")
-            self.observe_head(
-                head.face_center_px,
-                float(head.box.x1 - head.box.x0),
-                float(obs.timestamp_s),
-                detected=status not in ("unchecked", "no_face"),
-            )
+            self.observe_head(_skin_centre(head), float(head.box.x1 - head.box.x0), float(obs.timestamp_s))
 
-    def observe_head(
-        self, face_px: npt.ArrayLike, head_width_px: float, t_s: float, *, detected: bool = False
-    ) -> None:
+    def observe_head(self, face_px: npt.ArrayLike, head_width_px: float, t_s: float) -> None:
         """Feed a tracked face centre and head-box width [px] while calibrating.
 
         The width, not the height, sets the scale: a head box often runs down the neck.
-        ``detected``: the centre is the face detector's (:func:`avatar_face_point` is then the
-        avatar's point that matches it), not the mean of the face's skin pixels.
         """
         if self.calibrated:
             return
@@ -226,14 +205,11 @@ class OperatorMapping:
             right = self.to_plane(np.asarray(face_px) + [head_width_px / 2, 0.0], z=0.0)
             self._face_samples.append(self.to_plane(face_px, z=0.0))
             self._head_widths.append(float(np.linalg.norm(right - left)))
-            self._detected.append(bool(detected))
         if t_s - self._t0 >= self.mapping.calibration_s and self._face_samples:
             self._finish_calibration()
 
     def _finish_calibration(self) -> None:
         self.face_w = np.median(np.array(self._face_samples), axis=0)
-        detected = sum(self._detected) > len(self._detected) / 2
-        self.avatar_face = self._avatar_face_detected if detected else self._avatar_face_skin
         if self.mapping.scale > 0:
             self.scale = self.mapping.scale
         else:
@@ -257,7 +233,6 @@ class OperatorMapping:
             return
         self.face_w = other.face_w.copy()
         self.scale = other.scale
-        self.avatar_face = other.avatar_face.copy()
 
     def hand_depth(
         self, hand_px: npt.ArrayLike, face_px: npt.ArrayLike | None, head_width_px: float

@@ -114,7 +114,7 @@ class Pipeline:
         targets: dict[str, npt.NDArray[np.float64] | None] = {}
         status: dict[str, str] = {}
         # a lost head has a NaN face centre and an empty box: hand_target keeps the hand plane
-        face_px, head_width = obs.head.face_center_px, obs.head.box.width
+        face_px, head_width = obs.head.skin_centre, obs.head.box.width
         for side in SIDES:
             hand = obs.right_hand if side == "right" else obs.left_hand
             usable = hand.state.value in _USABLE_STATES and all(math.isfinite(v) for v in hand.point_px)

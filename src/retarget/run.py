@@ -399,13 +399,16 @@ class BehaviourLayers:
 
 
 def tracker_config(config: RunConfig) -> TrackerConfig:
-    """The tracker's settings for a run: the defaults, with the nick cue for the run's camera.
+    """The tracker's settings for a run.
 
-    A camera looking down by the paper's 30 degrees keeps the foreshortening cue; a frontal one
+    The config file's (:attr:`RunConfig.tracker`), else the defaults with the nick cue for the run's
+    camera. A camera looking down by the paper's 30 degrees keeps the foreshortening cue; a frontal one
     (tilted less than 15 degrees) gets equation 1 (:meth:`tracking.HeadMotionConfig.for_camera`).
     """
     from tracking import HeadMotionConfig, TrackerConfig
 
+    if config.tracker is not None:
+        return config.tracker
     return TrackerConfig(head_motion=HeadMotionConfig().for_camera(config.camera.tilt_down_deg))
 
 
