@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -394,6 +395,39 @@ BROKEN_CASES = {
     "bad_frame_number": (f"3.1 b 25 1\n{GOOD_MASK}\nx 1 2\n", 3, r"expected a whole frame number"),
     "no_frames": ("# c\n3.1 b 25 4\n", 2, r"announces 4 frames but nothing follows"),
     "fap_version_in_bap": ("2.1 b 25 0\n", 1, r"'2.1' is not a BAP version"),
+    # Numbers Python's int() and round() refuse (OverflowError/ValueError before):
+    "value_beyond_int64": (
+        f"3.1 b 25 1\n{GOOD_MASK}\n0 1 9223372036854775808\n",
+        3,
+        r"value 2 is '9223372036854775808': beyond the range \+-2147483647",
+    ),
+    "value_1e400": (f"3.1 b 25 1\n{GOOD_MASK}\n0 1e400 2\n", 3, r"value 1 is '1e400': beyond the range"),
+    "value_5000_digits": (
+        f"3.1 b 25 1\n{GOOD_MASK}\n0 1 {'7' * 5000}\n",
+        3,
+        r"value 2 is '7{30}\.\.\.\(5000 characters\)': beyond the range",
+    ),
+    "value_nan": (f"3.1 b 25 1\n{GOOD_MASK}\n0 nan 2\n", 3, r"value 1 is 'nan': expected an integer"),
+    "frame_number_5000_digits": (
+        f"3.1 b 25 1\n{GOOD_MASK}\n{'1' * 5000} 1 2\n",
+        3,
+        r"expected a whole frame number first \(within \+-2147483647\), found '1{30}\.\.\.",
+    ),
+    "frame_count_5000_digits": (
+        f"3.1 b 25 {'9' * 5000}\n",
+        1,
+        r"header frame count '9{30}\.\.\.\(5000 characters\)' is not a whole number from 0 to 2147483647",
+    ),
+    "unicode_digit": (
+        f"3.1 b 25 1\n{GOOD_MASK}\n0 1 \u0663\n",
+        3,
+        r"value 2 is '\u0663': expected an integer",
+    ),
+    "decimal_5000_digits": (
+        f"3.1 b 25 1\n{GOOD_MASK}\n0 1 {'1' * 5000}x\n",
+        3,
+        r"value 2 is '1{30}\.\.\.\(5001 characters\)': expected an integer",
+    ),
 }
 
 
@@ -439,6 +473,41 @@ def test_whole_file_problems_have_no_line(tmp_path, content, message):
     with pytest.raises(FbaFormatError, match=message) as excinfo:
         read_bap(path)
     assert excinfo.value.line is None
+
+
+READ_TIME_LIMIT_S = 5.0  # [s] a pathological input must be read or refused within this (it took 12-120 s)
+
+
+@pytest.mark.parametrize(
+    ("header", "name"),
+    [
+        ("3.1" + " " * 30_000 + "my clip 25 1", "my clip"),
+        ("3.1 my" + "\t" * 30_000 + "clip 25 1", "my" + "\t" * 30_000 + "clip"),
+        ("3.1 my clip" + " " * 30_000 + "25 1", "my clip"),
+        ("3.1 my clip 25" + " " * 30_000 + "1", "my clip"),
+    ],
+    ids=["after_version", "in_name", "before_fps", "before_count"],
+)
+def test_a_header_with_a_30000_space_run_is_read_at_once(tmp_path, header, name):
+    path = write_text(tmp_path, "spaces.bap", f"{header}\n{GOOD_MASK}\n0 1 2\n")
+    start = time.perf_counter()
+    anim = read_bap(path)
+    assert time.perf_counter() - start < READ_TIME_LIMIT_S
+    assert anim.name == name and anim.n_frames == 1
+
+
+@pytest.mark.parametrize(
+    ("header", "name"),
+    [
+        ("3.2 clip 25 1", "clip"),
+        ("3.2   two  words\t 25 1", "two  words"),
+        ("3.2 C:\\Users\\Joe Smith\\a.bap 25 1", "C:\\Users\\Joe Smith\\a.bap"),
+        ("3.2 25 1", ""),
+    ],
+)
+def test_header_name_keeps_its_inner_spaces(tmp_path, header, name):
+    path = write_text(tmp_path, "name.bap", f"{header}\n{GOOD_MASK}\n0 1 2\n")
+    assert read_bap(path).name == name
 
 
 def test_missing_file_is_a_format_error(tmp_path):

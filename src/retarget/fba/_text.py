@@ -14,6 +14,10 @@ whitespace, Windows and old-Mac line endings, a name made of several tokens or a
 (version = first token, fps and nframes = last two), and a header frame count that disagrees
 with the frames present (logged; the frames present win). Everything else that is off raises
 :class:`~retarget.exceptions.FbaFormatError` with the 1-based line number.
+
+Numbers are ASCII decimals (``[0-9]``, not other Unicode digits); values, frame numbers and the
+header's frame count must lie within +-:data:`VALUE_LIMIT`, the 32-bit range that FBA tools and
+this package's stream codec use. Every pattern here is linear in the length of its line.
 """
 
 from __future__ import annotations
@@ -30,10 +34,16 @@ from retarget.exceptions import FbaFormatError
 
 logger = logging.getLogger(__name__)
 
-_INT = re.compile(r"[+-]?\d+")
-_FLOAT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
-_VERSION = re.compile(r"\d+(\.\d+)?")
-_HEADER = re.compile(r"\s*\S+\s+(?P<name>.*?)\s+\S+\s+\S+\s*")
+VALUE_LIMIT = (1 << 31) - 1
+"""Largest |value|, frame number and header frame count read (a 32-bit signed integer; BAP
+rotations span +-628,318 [1e-5 rad])."""
+
+# [0-9], not \d (which takes any Unicode digit); no nested or adjacent repeats, so a failed match
+# of a long token costs one pass, not one per split of its digits.
+_INT = re.compile(r"[+-]?[0-9]+")
+_FLOAT = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_VERSION = re.compile(r"[0-9]+(?:\.[0-9]+)?")
+_MAX_DIGITS = 100  # longer integer tokens are out of range (and int() refuses 4,301 digits)
 
 
 @dataclass(frozen=True)
@@ -119,15 +129,31 @@ def _parse_header(path: Path, line: TextLine) -> Header:
     fps = float(fps_token) if _FLOAT.fullmatch(fps_token) else math.nan
     if not (math.isfinite(fps) and fps > 0):
         raise FbaFormatError(
-            path, line.number, f"header fps {fps_token!r} is not a positive number [frames/s]"
+            path, line.number, f"header fps {shorten(fps_token)!r} is not a positive number [frames/s]"
         )
-    if not _INT.fullmatch(count_token) or int(count_token) < 0:
+    n_frames = _whole_number(count_token)
+    if n_frames is None or n_frames < 0:
         raise FbaFormatError(
-            path, line.number, f"header frame count {count_token!r} is not a whole number >= 0"
+            path,
+            line.number,
+            f"header frame count {shorten(count_token)!r} is not a whole number from 0 to {VALUE_LIMIT}",
         )
-    match = _HEADER.fullmatch(line.text) if len(tokens) >= 4 else None
-    name = match.group("name").strip() if match else ""
-    return Header(tokens[0], name, fps, int(count_token), line.number)
+    # The name is what lies between the version and the last two tokens, inner spaces kept.
+    name = line.text.split(None, 1)[1].rsplit(None, 2)[0].strip() if len(tokens) >= 4 else ""
+    return Header(tokens[0], name, fps, n_frames, line.number)
+
+
+def shorten(token: str, limit: int = 40) -> str:
+    """``token`` for an error message: cut to ``limit`` characters, with its length when cut."""
+    return token if len(token) <= limit else f"{token[: limit - 10]}...({len(token)} characters)"
+
+
+def _whole_number(token: str) -> int | None:
+    """An ASCII integer token within +-:data:`VALUE_LIMIT`, else ``None``."""
+    if len(token) > _MAX_DIGITS or not _INT.fullmatch(token):
+        return None
+    value = int(token)
+    return value if abs(value) <= VALUE_LIMIT else None
 
 
 _MAJOR = {"BAP": "3", "FAP": "2"}
@@ -204,7 +230,8 @@ def parse_flags(raw: RawFile, line: TextLine, frame: int) -> list[bool]:
             raise FbaFormatError(
                 raw.path,
                 line.number,
-                f"expected the mask line of frame {frame} (0/1 flags), found {token!r} as flag {position}",
+                f"expected the mask line of frame {frame} (0/1 flags), found {shorten(token)!r} as flag "
+                f"{position}",
             )
     return [token == "1" for token in line.tokens]
 
@@ -219,26 +246,31 @@ def parse_values(raw: RawFile, line: TextLine, quirks: list[str]) -> tuple[int, 
         FbaFormatError: a token that is not a number.
     """
     frame_token = line.tokens[0]
-    if not _INT.fullmatch(frame_token):
+    number = _whole_number(frame_token)
+    if number is None:
         raise FbaFormatError(
-            raw.path, line.number, f"expected a whole frame number first, found {frame_token!r}"
+            raw.path,
+            line.number,
+            f"expected a whole frame number first (within +-{VALUE_LIMIT}), found {shorten(frame_token)!r}",
         )
     values = []
     for position, token in enumerate(line.tokens[1:], start=1):
-        if _INT.fullmatch(token):
-            values.append(int(token))
-        elif _FLOAT.fullmatch(token):
-            values.append(round(float(token)))
-            note = "decimal values rounded to the nearest unit"
-            if note not in quirks:
-                quirks.append(note)
-        else:
-            raise FbaFormatError(
-                raw.path,
-                line.number,
-                f"value {position} is {token!r}: expected an integer parameter value",
-            )
-    return int(frame_token), values
+        value = _whole_number(token)
+        if value is None and _FLOAT.fullmatch(token) and not _INT.fullmatch(token):
+            decimal = float(token)  # a long or huge decimal is inf here, never an exception
+            if math.isfinite(decimal) and abs(decimal) <= VALUE_LIMIT:
+                value = round(decimal)
+                note = "decimal values rounded to the nearest unit"
+                if note not in quirks:
+                    quirks.append(note)
+        if value is None:
+            if _FLOAT.fullmatch(token):
+                problem = f"beyond the range +-{VALUE_LIMIT} of a parameter value"
+            else:
+                problem = "expected an integer parameter value"
+            raise FbaFormatError(raw.path, line.number, f"value {position} is {shorten(token)!r}: {problem}")
+        values.append(value)
+    return number, values
 
 
 def value_count_error(
