@@ -1,9 +1,13 @@
-"""Read BVH motion files: the hierarchy (names, offsets, channels, End Sites), frames and frame time.
+"""The tests' BVH reader: the hierarchy (names, offsets, channels, End Sites), frames and frame time.
 
-A small parser written independently of the writer in :mod:`retarget.export.bvh`, so a test can
-read our files back with it, and robust to what real BVH files from other tools contain: tabs or
-spaces, CRLF line ends, 6 channels on every joint (Bandai Namco), a different rotation order per
-joint (CMU, Second Life), names with colons (Mixamo's ``mixamorig:Hips``).
+A test oracle, not part of the package (nothing in ``retarget`` reads BVH): a small parser written
+independently of the writer in :mod:`retarget.export.bvh`, so a test can read our files back with
+it, and robust to what real BVH files from other tools contain: tabs or spaces, CRLF line ends,
+6 channels on every joint (Bandai Namco), a different rotation order per joint (CMU, Second Life),
+names with colons (Mixamo's ``mixamorig:Hips``). ``scripts/fuzz_readers.py`` fuzzes it: any
+malformed input raises :class:`~retarget.exceptions.BvhFormatError` with the line, quickly and in
+memory proportional to the file (the hierarchy is read without recursion, the frames before any
+array is sized from ``Frames:``, numbers are ASCII decimals).
 
 Conventions of :meth:`BvhMotion.forward_kinematics`, as Blender's importer reads a file:
 
@@ -17,11 +21,15 @@ Conventions of :meth:`BvhMotion.forward_kinematics`, as Blender's importer reads
 
 from __future__ import annotations
 
+import math
+import re
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+from scipy.spatial.transform import Rotation
 
 from retarget.exceptions import BvhError, BvhFormatError
 
@@ -29,6 +37,8 @@ from retarget.exceptions import BvhError, BvhFormatError
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_BY_LOWER = {name.lower(): name for name in CHANNEL_NAMES}
 _AXIS_INDEX = {"X": 0, "Y": 1, "Z": 2}
+_COUNT = re.compile(r"[0-9]{1,18}")  # ASCII digits only: str.isdigit() also takes '²', which int() refuses
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,13 +127,14 @@ class BvhMotion:
         for index, joint in enumerate(self.joints):
             t = np.broadcast_to(joint.offset, (n, 3)).copy()
             r = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+            turns = [k for k, channel in enumerate(joint.channels) if channel.endswith("rotation")]
             for k, channel in enumerate(joint.channels):
-                values = self.frames[:, joint.channel_start + k]
-                axis = _AXIS_INDEX[channel[0]]
                 if channel.endswith("position"):
-                    t[:, axis] = values
-                else:
-                    r = r @ axis_rotation(axis, np.radians(values))
+                    t[:, _AXIS_INDEX[channel[0]]] = self.frames[:, joint.channel_start + k]
+            if turns and n:
+                # Upper-case axes: intrinsic, R = R_first @ R_second @ R_third, as the channels apply.
+                angles = self.frames[:, [joint.channel_start + k for k in turns]]
+                r = Rotation.from_euler(joint.rotation_order, angles, degrees=True).as_matrix()
             translations[:, index] = t
             rotations[:, index] = r
         return translations, rotations
@@ -160,20 +171,6 @@ class BvhMotion:
         }
 
 
-def axis_rotation(axis: int, angle_rad: npt.ArrayLike) -> npt.NDArray[np.float64]:
-    """(..., 3, 3) rotations by ``angle_rad`` about coordinate axis 0 (X), 1 (Y) or 2 (Z)."""
-    angle = np.asarray(angle_rad, dtype=np.float64)
-    c, s = np.cos(angle), np.sin(angle)
-    e, f = (axis + 1) % 3, (axis + 2) % 3
-    r = np.zeros((*angle.shape, 3, 3))
-    r[..., axis, axis] = 1.0
-    r[..., e, e] = c
-    r[..., f, f] = c
-    r[..., f, e] = s
-    r[..., e, f] = -s
-    return r
-
-
 class _Lines:
     """The file's non-blank lines as (1-based number, tokens), with a cursor."""
 
@@ -201,34 +198,43 @@ class _Lines:
     def expect(self, word: str) -> int:
         number, tokens = self.next(f"'{word}'")
         if tokens != [word]:
-            raise BvhFormatError(self.path, number, f"expected '{word}', found {' '.join(tokens)!r}")
+            raise BvhFormatError(self.path, number, f"expected '{word}', found {_shown(tokens)!r}")
         return number
 
 
-def _floats(lines: _Lines, number: int, tokens: list[str], what: str) -> npt.NDArray[np.float64]:
-    try:
-        values = np.array([float(t) for t in tokens], dtype=np.float64)
-    except ValueError as err:
-        raise BvhFormatError(lines.path, number, f"{what}: not a number ({err})") from err
-    if not np.all(np.isfinite(values)):
-        raise BvhFormatError(lines.path, number, f"{what}: values must be finite, found {tokens}")
+def _floats(lines: _Lines, number: int, tokens: list[str], what: str) -> list[float]:
+    if not all(map(_NUMBER.fullmatch, tokens)):
+        bad = next(t for t in tokens if not _NUMBER.fullmatch(t))
+        raise BvhFormatError(lines.path, number, f"{what}: not a number: {_shorten(bad)!r}")
+    values = [float(t) for t in tokens]
+    if not all(map(math.isfinite, values)):
+        bad = next(t for t, v in zip(tokens, values, strict=True) if not math.isfinite(v))
+        raise BvhFormatError(lines.path, number, f"{what}: values must be finite, found {_shorten(bad)!r}")
     return values
+
+
+def _shorten(text: str, limit: int = 40) -> str:
+    return text if len(text) <= limit else f"{text[: limit - 10]}...({len(text)} characters)"
+
+
+def _shown(tokens: list[str]) -> str:
+    return _shorten(" ".join(tokens), 80)
 
 
 def _offset(lines: _Lines, owner: str) -> npt.NDArray[np.float64]:
     number, tokens = lines.next(f"the OFFSET of {owner}")
     if tokens[0].upper() != "OFFSET" or len(tokens) != 4:
         raise BvhFormatError(
-            lines.path, number, f"expected 'OFFSET x y z' for {owner}, found {' '.join(tokens)!r}"
+            lines.path, number, f"expected 'OFFSET x y z' for {owner}, found {_shown(tokens)!r}"
         )
-    return _floats(lines, number, tokens[1:], f"OFFSET of {owner}")
+    return np.array(_floats(lines, number, tokens[1:], f"OFFSET of {owner}"))
 
 
 def _channels(lines: _Lines, owner: str) -> tuple[str, ...]:
     number, tokens = lines.next(f"the CHANNELS of {owner}")
-    if tokens[0].upper() != "CHANNELS" or len(tokens) < 2 or not tokens[1].isdigit():
+    if tokens[0].upper() != "CHANNELS" or len(tokens) < 2 or not _COUNT.fullmatch(tokens[1]):
         raise BvhFormatError(
-            lines.path, number, f"expected 'CHANNELS n name...' for {owner}, found {' '.join(tokens)!r}"
+            lines.path, number, f"expected 'CHANNELS n name...' for {owner}, found {_shown(tokens)!r}"
         )
     count, names = int(tokens[1]), tokens[2:]
     if count != len(names):
@@ -238,7 +244,9 @@ def _channels(lines: _Lines, owner: str) -> tuple[str, ...]:
         canonical = _CHANNEL_BY_LOWER.get(name.lower())
         if canonical is None:
             raise BvhFormatError(
-                lines.path, number, f"unknown channel {name!r} of {owner}; channels: {list(CHANNEL_NAMES)}"
+                lines.path,
+                number,
+                f"unknown channel {_shorten(name)!r} of {owner}; channels: {list(CHANNEL_NAMES)}",
             )
         if canonical in channels:
             raise BvhFormatError(lines.path, number, f"channel {canonical} of {owner} is listed twice")
@@ -246,56 +254,67 @@ def _channels(lines: _Lines, owner: str) -> tuple[str, ...]:
     return tuple(channels)
 
 
-def _parse_joint(
-    lines: _Lines, name: str, parent: int | None, joints: list[BvhJoint], n_channels: int
-) -> int:
-    """Parse one joint's block (from its '{'), append it and its children; the new channel count."""
-    lines.expect("{")
-    offset = _offset(lines, name)
-    channels = _channels(lines, name)
-    index = len(joints)
-    joints.append(BvhJoint(name, parent, offset, channels, None, n_channels))
-    n_channels += len(channels)
-    end_site = None
-    while True:
+def _parse_hierarchy(lines: _Lines, root: str) -> tuple[list[BvhJoint], int]:
+    """Parse the ROOT's block (from its '{') and every joint in it; the joints and the channel count.
+
+    A loop over a stack of open joints, not a recursion: any nesting depth reads.
+    """
+    joints: list[BvhJoint] = []
+    end_sites: dict[int, npt.NDArray[np.float64]] = {}
+    open_joints: list[int] = []  # indices in ``joints``, innermost last
+    n_channels = 0
+
+    def open_joint(name: str, parent: int | None) -> None:
+        nonlocal n_channels
+        lines.expect("{")
+        offset = _offset(lines, name)
+        channels = _channels(lines, name)
+        joints.append(BvhJoint(name, parent, offset, channels, None, n_channels))
+        n_channels += len(channels)
+        open_joints.append(len(joints) - 1)
+
+    open_joint(root, None)
+    while open_joints:
+        index = open_joints[-1]
+        name = joints[index].name
         number, tokens = lines.next(f"'}}' closing joint {name}")
         keyword = tokens[0].upper()
         if tokens == ["}"]:
-            break
-        if keyword == "JOINT":
+            open_joints.pop()
+        elif keyword == "JOINT":
             if len(tokens) < 2:
                 raise BvhFormatError(lines.path, number, "JOINT without a name")
-            n_channels = _parse_joint(lines, " ".join(tokens[1:]), index, joints, n_channels)
+            open_joint(" ".join(tokens[1:]), index)
         elif keyword == "END" and len(tokens) >= 2 and tokens[1].upper() == "SITE":
-            if end_site is not None:
+            if index in end_sites:
                 raise BvhFormatError(lines.path, number, f"joint {name} has a second End Site")
             lines.expect("{")
-            end_site = _offset(lines, f"the End Site of {name}")
+            end_sites[index] = _offset(lines, f"the End Site of {name}")
             lines.expect("}")
         else:
             raise BvhFormatError(
                 lines.path,
                 number,
-                f"expected JOINT, End Site or '}}' in joint {name}, found {' '.join(tokens)!r}",
+                f"expected JOINT, End Site or '}}' in joint {name}, found {_shown(tokens)!r}",
             )
-    if end_site is not None:
+    for index, end_site in end_sites.items():
         j = joints[index]
         joints[index] = BvhJoint(j.name, j.parent, j.offset, j.channels, end_site, j.channel_start)
-    return n_channels
+    return joints, n_channels
 
 
 def _motion_header(lines: _Lines) -> tuple[int, float]:
     lines.expect("MOTION")
     number, tokens = lines.next("'Frames: n'")
-    if len(tokens) != 2 or tokens[0].lower() != "frames:" or not tokens[1].isdigit():
-        raise BvhFormatError(lines.path, number, f"expected 'Frames: n', found {' '.join(tokens)!r}")
+    if len(tokens) != 2 or tokens[0].lower() != "frames:" or not _COUNT.fullmatch(tokens[1]):
+        raise BvhFormatError(
+            lines.path, number, f"expected 'Frames: n' (n: up to 18 digits 0-9), found {_shown(tokens)!r}"
+        )
     n_frames = int(tokens[1])
     number, tokens = lines.next("'Frame Time: seconds'")
     if len(tokens) != 3 or [t.lower() for t in tokens[:2]] != ["frame", "time:"]:
-        raise BvhFormatError(
-            lines.path, number, f"expected 'Frame Time: seconds', found {' '.join(tokens)!r}"
-        )
-    frame_time = float(_floats(lines, number, tokens[2:], "Frame Time")[0])
+        raise BvhFormatError(lines.path, number, f"expected 'Frame Time: seconds', found {_shown(tokens)!r}")
+    frame_time = _floats(lines, number, tokens[2:], "Frame Time")[0]
     if frame_time <= 0.0:
         raise BvhFormatError(lines.path, number, f"Frame Time must be > 0 s, found {tokens[2]}")
     return n_frames, frame_time
@@ -313,15 +332,13 @@ def parse_bvh(text: str, path: str | Path = "<string>") -> BvhMotion:
     lines.expect("HIERARCHY")
     number, tokens = lines.next("'ROOT name'")
     if tokens[0].upper() != "ROOT" or len(tokens) < 2:
-        raise BvhFormatError(lines.path, number, f"expected 'ROOT name', found {' '.join(tokens)!r}")
-    joints: list[BvhJoint] = []
-    n_channels = _parse_joint(lines, " ".join(tokens[1:]), None, joints, 0)
-    names = [j.name for j in joints]
-    duplicates = sorted({n for n in names if names.count(n) > 1})
+        raise BvhFormatError(lines.path, number, f"expected 'ROOT name', found {_shown(tokens)!r}")
+    joints, n_channels = _parse_hierarchy(lines, " ".join(tokens[1:]))
+    duplicates = sorted(name for name, count in Counter(j.name for j in joints).items() if count > 1)
     if duplicates:
-        raise BvhFormatError(lines.path, None, f"joint names must be unique; repeated: {duplicates}")
+        raise BvhFormatError(lines.path, None, f"joint names must be unique; repeated: {duplicates[:10]}")
     n_frames, frame_time = _motion_header(lines)
-    frames = np.empty((n_frames, n_channels))
+    rows = []  # the frames present, so that memory follows the file, not the 'Frames:' count
     for i in range(n_frames):
         number, tokens = lines.next(f"frame {i} of {n_frames} (the header announces {n_frames})")
         if len(tokens) != n_channels:
@@ -330,13 +347,14 @@ def parse_bvh(text: str, path: str | Path = "<string>") -> BvhMotion:
                 number,
                 f"frame {i} has {len(tokens)} values; the hierarchy has {n_channels} channels",
             )
-        frames[i] = _floats(lines, number, tokens, f"frame {i}")
+        rows.append(_floats(lines, number, tokens, f"frame {i}"))
     if lines.pos < len(lines.items):
         number, _ = lines.items[lines.pos]
         extra = len(lines.items) - lines.pos
         raise BvhFormatError(
             lines.path, number, f"{extra} line(s) after the {n_frames} frames the header announces"
         )
+    frames = np.array(rows, dtype=np.float64).reshape(n_frames, n_channels)
     frames.setflags(write=False)
     return BvhMotion(path=lines.path, joints=tuple(joints), frames=frames, frame_time=frame_time)
 

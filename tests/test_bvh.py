@@ -9,11 +9,14 @@ import os
 import shutil
 import stat
 import subprocess
+import time
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
+from bvh_oracle import parse_bvh, read_bvh
+from scipy.spatial.transform import Rotation
 
 from retarget.avatar import load_avatar
 from retarget.exceptions import RetargetError
@@ -23,11 +26,8 @@ from retarget.export import (
     BvhFormatError,
     bvh_skeleton,
     euler_angles_deg,
-    parse_bvh,
-    read_bvh,
     write_bvh,
 )
-from retarget.export.bvh_read import axis_rotation
 from retarget.fba.conversion import FbaMap
 
 REPO = Path(__file__).resolve().parents[1]
@@ -72,6 +72,11 @@ def to_mjcf_m(points_bvh: np.ndarray, unit: str) -> np.ndarray:
     scale = {"cm": 0.01, "m": 1.0}[unit]
     x, y, z = np.moveaxis(np.asarray(points_bvh), -1, 0)
     return scale * np.stack([x, -z, y], axis=-1)
+
+
+def axis_rotation(axis: int, angles_rad: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotations about coordinate axis 0 (X), 1 (Y) or 2 (Z)."""
+    return Rotation.from_euler("XYZ"[axis], np.asarray(angles_rad)[..., None]).as_matrix()
 
 
 def mjcf_axis_to_bvh(axis: np.ndarray) -> np.ndarray:
@@ -404,6 +409,17 @@ MALFORMED = [  # (what to replace, with what, line, message)
     ("  JOINT Chest\n", "  BONE Chest\n", 6, "expected JOINT, End Site or '}' in joint Hips"),
     ("}\nMOTION", "MOTION", 15, "expected JOINT, End Site or '}' in joint Hips, found 'MOTION'"),
     ("HIERARCHY", "HIERARCHIE", 1, "expected 'HIERARCHY'"),
+    # str.isdigit() takes '²' but int() refuses it (ValueError before)
+    ("Frames: 2", "Frames: \u00b2", 17, "expected 'Frames: n' \\(n: up to 18 digits 0-9\\)"),
+    ("CHANNELS 3 Zrotation", "CHANNELS \u00b3 Zrotation", 9, "expected 'CHANNELS n name...' for Chest"),
+    ("Frames: 2", "Frames: " + "9" * 5000, 17, "expected 'Frames: n'"),
+    (
+        "0 90 0 10 20 30 1 2 3",
+        "0 90 0 10 20 30 1 2 1e400",
+        20,
+        "frame 1: values must be finite, found '1e400'",
+    ),
+    ("0 90 0 10 20 30 1 2 3", "0 90 0 10 20 30 1 2 \u0663", 20, "frame 1: not a number: '\u0663'"),
 ]
 
 
@@ -416,6 +432,33 @@ def test_malformed_bvh_gives_the_line_and_the_problem(tmp_path, old, new, line, 
         read_bvh(path)
     assert info.value.line == line
     assert isinstance(info.value, RetargetError)
+
+
+READ_TIME_LIMIT_S = 5.0  # [s] a pathological input must be read or refused within this
+
+
+def test_a_huge_frame_count_is_an_error_at_the_end_of_the_file_not_a_memory_error(tmp_path):
+    path = tmp_path / "huge.bvh"
+    path.write_text(GOOD.replace("Frames: 2", "Frames: 100000000000"))
+    with pytest.raises(BvhFormatError, match=r"huge.bvh:20: the file ends where frame 2 of 100000000000"):
+        read_bvh(path)
+
+
+@pytest.mark.parametrize("depth", [1_200, 20_000])
+def test_deeply_nested_joints_read_without_recursion(depth):
+    chain = "".join(f"JOINT j{k}\n{{\nOFFSET 0 1 0\nCHANNELS 1 Zrotation\n" for k in range(depth))
+    hierarchy = GOOD.split("MOTION")[0].replace(
+        "  JOINT Chest\n", chain + "}\n" * depth + "  JOINT Chest\n", 1
+    )
+    frame = " ".join(["0"] * (9 + depth))  # the root at the origin, every joint at rest
+    start = time.perf_counter()
+    motion = parse_bvh(f"{hierarchy}MOTION\nFrames: 1\nFrame Time: 0.04\n{frame}\n")
+    assert time.perf_counter() - start < READ_TIME_LIMIT_S
+    assert len(motion.joints) == depth + 2
+    assert [j.parent for j in motion.joints[1:-1]] == list(range(depth))  # each j inside the one before
+    assert motion.joint("Chest").parent == 0
+    positions, _ = motion.forward_kinematics()
+    assert positions[0, depth, 1] == pytest.approx(depth)  # the innermost j, OFFSET 0 1 0 per level
 
 
 def test_good_sample_parses_with_crlf_and_tabs():

@@ -1,8 +1,8 @@
 """Export the avatar's motion to formats other tools read: BVH for Blender and MotionBuilder.
 
-:func:`write_bvh` writes qpos poses as a BVH file (conventions in :mod:`retarget.export.bvh`);
-:func:`read_bvh` reads any BVH file back, with :meth:`BvhMotion.forward_kinematics` for the joint
-positions.
+:func:`write_bvh` writes qpos poses as a BVH file (conventions in :mod:`retarget.export.bvh`).
+Nothing in the package reads BVH; the tests read the files back with their own independent parser
+(``tests/bvh_oracle.py``).
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ from retarget.export.bvh import (
     euler_angles_deg,
     write_bvh,
 )
-from retarget.export.bvh_read import BvhJoint, BvhMotion, parse_bvh, read_bvh
 
 __all__ = [
     "MJCF_TO_BVH",
@@ -28,13 +27,9 @@ __all__ = [
     "UNITS",
     "BvhError",
     "BvhFormatError",
-    "BvhJoint",
-    "BvhMotion",
     "BvhSkeleton",
     "SkeletonJoint",
     "bvh_skeleton",
     "euler_angles_deg",
-    "parse_bvh",
-    "read_bvh",
     "write_bvh",
 ]
