@@ -81,25 +81,36 @@ UNICODE_DIGITS = ("²", "³", "¹", "٣", "３", "߂", "𝟗", "½", "Ⅻ", "〇
 INTERESTING_BYTES = b"\x00\xff\x7f\t\n\r -+.eE#{}:0123456789"
 WHITESPACE_RUNS = (1_000, 30_000, 100_000)
 NESTING_DEPTHS = (50, 1_200, 5_000, 20_000)
+QUICK_NESTING_DEPTHS = (50, 1_200, 2_000)
+"""The depths of the quick (``trim=True``) run: past Python's recursion limit (1,000), and fast."""
 HUGE_COUNTS = ("1000000000", "100000000000", "9" * 18, "9" * 19, "1" * 30, "1" * 400, "9" * 5000)
 
 
 # -- mutations ---------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class Context:
+    """What a mutation may need besides the bytes: the reader, a second seed, the nesting depths."""
+
+    kind: str
+    other: bytes
+    depths: tuple[int, ...] = NESTING_DEPTHS
+
+
 def _lines(data: bytes) -> list[bytes]:
     return data.split(b"\n")
 
 
-_NUMBER = re.compile(rb"[-+.eE0-9]+")
+_NUMBER = re.compile(rb"[-+.eE]*[0-9][-+.eE0-9]*")
 
 
 def _numeric_spans(data: bytes) -> list[tuple[int, int]]:
-    """(start, stop) of the runs of ``[0-9.+-eE]`` that hold a digit (numbers, roughly)."""
-    return [m.span() for m in _NUMBER.finditer(data) if any(48 <= c <= 57 for c in m.group())]
+    """(start, stop) of the maximal runs of ``[0-9.+-eE]`` that hold a digit (numbers, roughly)."""
+    return [m.span() for m in _NUMBER.finditer(data)]
 
 
-def _header_position(rng: np.random.Generator, data: bytes, kind: str) -> int:
+def _header_position(rng: np.random.Generator, data: bytes) -> int:
     """A position in the first line that is not a comment (the FBA header, or BVH's HIERARCHY)."""
     offset = 0
     for line in _lines(data):
@@ -109,7 +120,7 @@ def _header_position(rng: np.random.Generator, data: bytes, kind: str) -> int:
     return int(rng.integers(0, len(data) + 1))
 
 
-def flip_bits(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def flip_bits(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     out = bytearray(data)
     for _ in range(int(rng.integers(1, 9))):
         if out:
@@ -117,7 +128,7 @@ def flip_bits(rng: np.random.Generator, data: bytes, kind: str, other: bytes) ->
     return bytes(out)
 
 
-def set_bytes(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def set_bytes(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     out = bytearray(data)
     for _ in range(int(rng.integers(1, 9))):
         if out:
@@ -127,7 +138,7 @@ def set_bytes(rng: np.random.Generator, data: bytes, kind: str, other: bytes) ->
     return bytes(out)
 
 
-def insert_bytes(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def insert_bytes(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     n = int(rng.integers(1, 17))
     if rng.random() < 0.5:
         piece = bytes(rng.integers(0, 256, n, dtype=np.uint8))
@@ -137,7 +148,7 @@ def insert_bytes(rng: np.random.Generator, data: bytes, kind: str, other: bytes)
     return data[:at] + piece + data[at:]
 
 
-def delete_bytes(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def delete_bytes(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     if not data:
         return data
     n = int(rng.integers(1, 65)) if rng.random() < 0.8 else int(rng.integers(1, max(2, len(data) // 10)))
@@ -145,7 +156,7 @@ def delete_bytes(rng: np.random.Generator, data: bytes, kind: str, other: bytes)
     return data[:at] + data[at + n :]
 
 
-def duplicate_lines(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def duplicate_lines(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     lines = _lines(data)
     i = int(rng.integers(0, len(lines)))
     times = int(rng.choice([1, 2, 3, 10, 200, 5000]))
@@ -153,28 +164,28 @@ def duplicate_lines(rng: np.random.Generator, data: bytes, kind: str, other: byt
     return b"\n".join(lines[: i + 1] + [lines[i]] * times + lines[i + 1 :])
 
 
-def delete_lines(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def delete_lines(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     lines = _lines(data)
     i = int(rng.integers(0, len(lines)))
     n = int(rng.choice([1, 1, 2, 5, 50]))
     return b"\n".join(lines[:i] + lines[i + n :])
 
 
-def swap_lines(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def swap_lines(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     lines = _lines(data)
     i, j = (int(v) for v in rng.integers(0, len(lines), 2))
     lines[i], lines[j] = lines[j], lines[i]
     return b"\n".join(lines)
 
 
-def truncate(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def truncate(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     at = int(rng.integers(0, len(data) + 1))
     if rng.random() < 0.5:  # at a line end
         at = data.rfind(b"\n", 0, at) + 1
     return data[:at]
 
 
-def huge_number(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def huge_number(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     spans = _numeric_spans(data)
     if not spans:
         return data
@@ -183,14 +194,14 @@ def huge_number(rng: np.random.Generator, data: bytes, kind: str, other: bytes) 
     return data[:start] + number.encode() + data[stop:]
 
 
-def whitespace_run(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def whitespace_run(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     n = int(rng.choice(WHITESPACE_RUNS))
     run = (b" " if rng.random() < 0.7 else b"\t") * n
-    at = _header_position(rng, data, kind) if rng.random() < 0.6 else int(rng.integers(0, len(data) + 1))
+    at = _header_position(rng, data) if rng.random() < 0.6 else int(rng.integers(0, len(data) + 1))
     return data[:at] + run + data[at:]
 
 
-def join_lines(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def join_lines(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     if rng.random() < 0.5:
         return data.replace(b"\r", b"").replace(b"\n", b" ")
     start = int(rng.integers(0, len(data) + 1))
@@ -198,7 +209,7 @@ def join_lines(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -
     return data[:start] + data[start:stop].replace(b"\n", b" ") + data[stop:]
 
 
-def unicode_digit(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def unicode_digit(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     spans = _numeric_spans(data)
     if not spans:
         return data
@@ -209,41 +220,42 @@ def unicode_digit(rng: np.random.Generator, data: bytes, kind: str, other: bytes
     return data[:at] + digit + data[at + 1 :]
 
 
-def huge_count(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def huge_count(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     """The frame count: BVH's ``Frames:`` line, or the last token of the FBA header."""
     count = HUGE_COUNTS[int(rng.integers(0, len(HUGE_COUNTS)))].encode()
     lines = _lines(data)
     for i, line in enumerate(lines):
         tokens = line.split()
-        if kind == "bvh" and tokens[:1] == [b"Frames:"]:
+        if ctx.kind == "bvh" and tokens[:1] == [b"Frames:"]:
             lines[i] = b"Frames: " + count
             return b"\n".join(lines)
-        if kind != "bvh" and tokens and not tokens[0].startswith(b"#"):
+        if ctx.kind != "bvh" and tokens and not tokens[0].startswith(b"#"):
             lines[i] = b" ".join(tokens[:-1] + [count])
             return b"\n".join(lines)
     return data
 
 
-def deep_nesting(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def deep_nesting(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
     """BVH: a chain of nested JOINTs after the ROOT's CHANNELS (0 channels keeps the frames valid)."""
-    if kind != "bvh":
-        return duplicate_lines(rng, data, kind, other)
+    if ctx.kind != "bvh":
+        return duplicate_lines(rng, data, ctx)
     lines = _lines(data)
     at = next((i + 1 for i, line in enumerate(lines) if line.strip().upper().startswith(b"CHANNELS")), None)
     if at is None:
         return data
-    depth = int(rng.choice(NESTING_DEPTHS))
+    depth = int(rng.choice(ctx.depths))
     channels = b"CHANNELS 0" if rng.random() < 0.7 else b"CHANNELS 3 Zrotation Xrotation Yrotation"
     opening = [b"JOINT j%d\n{\nOFFSET 0 1 0\n%s" % (k, channels) for k in range(depth)]
     closing = [b"End Site\n{\nOFFSET 0 1 0\n}"] + [b"}"] * depth
     return b"\n".join(lines[:at] + opening + closing + lines[at:])
 
 
-def splice(rng: np.random.Generator, data: bytes, kind: str, other: bytes) -> bytes:
+def splice(rng: np.random.Generator, data: bytes, ctx: Context) -> bytes:
+    other = ctx.other
     return data[: int(rng.integers(0, len(data) + 1))] + other[int(rng.integers(0, len(other) + 1)) :]
 
 
-MUTATIONS: tuple[Callable[[np.random.Generator, bytes, str, bytes], bytes], ...] = (
+MUTATIONS: tuple[Callable[[np.random.Generator, bytes, Context], bytes], ...] = (
     flip_bits,
     set_bytes,
     insert_bytes,
@@ -337,16 +349,24 @@ def seeds(reader: Reader, data_dir: Path, work: Path, *, trim: bool = False) -> 
 
 
 def mutant(
-    seed: int, reader_name: str, case: int, corpus: list[tuple[str, bytes]]
+    seed: int,
+    reader_name: str,
+    case: int,
+    corpus: list[tuple[str, bytes]],
+    *,
+    depths: tuple[int, ...] = NESTING_DEPTHS,
 ) -> tuple[str, bytes, list[str]]:
-    """Case ``case``: (seed file name, mutated bytes, mutations applied), a function of its arguments."""
+    """Case ``case``: (seed file name, mutated bytes, mutations applied), a function of its arguments.
+
+    ``depths`` are the JOINT nesting depths to draw from.
+    """
     rng = np.random.default_rng([seed, list(READERS).index(reader_name), case])
     name, data = corpus[int(rng.integers(0, len(corpus)))]
-    other = corpus[int(rng.integers(0, len(corpus)))][1]
+    ctx = Context(reader_name, corpus[int(rng.integers(0, len(corpus)))][1], depths)
     applied = []
     for _ in range(int(rng.choice([1, 1, 1, 2, 3]))):
         mutation = MUTATIONS[int(rng.integers(0, len(MUTATIONS)))]
-        data = mutation(rng, data, reader_name, other)[:MAX_MUTANT_BYTES]
+        data = mutation(rng, data, ctx)[:MAX_MUTANT_BYTES]
         applied.append(mutation.__name__)
     return name, data, applied
 
@@ -444,14 +464,20 @@ def fuzz(
     """Run ``cases`` mutants of the reader's seeds; every case is recorded."""
     reader = READERS[reader_name]
     summary = Summary(reader_name)
-    with tempfile.TemporaryDirectory(prefix=f"fuzz_{reader_name}_") as tmp:
+    memory_disk = Path("/dev/shm")  # the case files need no disk
+    with tempfile.TemporaryDirectory(
+        prefix=f"fuzz_{reader_name}_", dir=memory_disk if memory_disk.is_dir() else None
+    ) as tmp:
         work = Path(tmp)
         corpus = seeds(reader, data_dir, work, trim=trim)
         if trace_memory:
             tracemalloc.start()
+        logging.disable(logging.WARNING)  # the readers log quirks (frame counts) for every case
         try:
             for case in range(first_case, first_case + cases):
-                name, data, applied = mutant(seed, reader_name, case, corpus)
+                name, data, applied = mutant(
+                    seed, reader_name, case, corpus, depths=QUICK_NESTING_DEPTHS if trim else NESTING_DEPTHS
+                )
                 path = work / f"case{Path(name).suffix}"
                 path.write_bytes(data)
                 kind, error, seconds, peak = run_case(
@@ -459,19 +485,25 @@ def fuzz(
                 )
                 summary.outcomes.append(Outcome(case, name, applied, kind, error, seconds, peak))
         finally:
+            logging.disable(logging.NOTSET)
             if trace_memory:
                 tracemalloc.stop()
     return summary
 
 
-def cap_memory(limit_bytes: int) -> None:
-    """Cap this process' address space at its current size + ``limit_bytes`` (Linux)."""
+@contextlib.contextmanager
+def memory_cap(limit_bytes: int) -> Iterator[None]:
+    """Cap this process' address space at its current size + ``limit_bytes`` (Linux), then restore it."""
     with open("/proc/self/statm") as statm:
         size = int(statm.read().split()[0]) * resource.getpagesize()
-    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    previous = resource.getrlimit(resource.RLIMIT_AS)
     wanted = size + limit_bytes
-    if hard == resource.RLIM_INFINITY or wanted <= hard:
-        resource.setrlimit(resource.RLIMIT_AS, (wanted, hard))
+    if previous[1] == resource.RLIM_INFINITY or wanted <= previous[1]:
+        resource.setrlimit(resource.RLIMIT_AS, (wanted, previous[1]))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, previous)
 
 
 def _recipe(outcome: Outcome) -> str:
@@ -525,31 +557,30 @@ def main(argv: list[str] | None = None) -> int:
         reader_name, case = args.replay.split(":")
         with tempfile.TemporaryDirectory() as tmp:
             corpus = seeds(READERS[reader_name], args.data, Path(tmp), trim=args.trim)
-            name, data, applied = mutant(args.seed, reader_name, int(case), corpus)
+            depths = QUICK_NESTING_DEPTHS if args.trim else NESTING_DEPTHS
+            name, data, applied = mutant(args.seed, reader_name, int(case), corpus, depths=depths)
         path = Path(f"fuzz_{reader_name}_{case}{Path(name).suffix}")
         path.write_bytes(data)
         print(f"{path}: {len(data)} bytes from {name} by {'+'.join(applied)}")
         print(run_case(READERS[reader_name], path, time_limit_s=args.time_limit, trace_memory=False))
         return 0
-    logging.disable(logging.WARNING)  # the readers log quirks (frame counts) for every case
-    cap_memory(int(args.memory_limit_mib * 2**20))
     summaries = []
-    for name in args.readers:
-        start = time.perf_counter()
-        summaries.append(
-            fuzz(
-                name,
-                args.cases,
-                seed=args.seed,
-                data_dir=args.data,
-                time_limit_s=args.time_limit,
-                trace_memory=not args.no_trace_memory,
-                trim=args.trim,
+    with memory_cap(int(args.memory_limit_mib * 2**20)):
+        for name in args.readers:
+            start = time.perf_counter()
+            summaries.append(
+                fuzz(
+                    name,
+                    args.cases,
+                    seed=args.seed,
+                    data_dir=args.data,
+                    time_limit_s=args.time_limit,
+                    trace_memory=not args.no_trace_memory,
+                    trim=args.trim,
+                )
             )
-        )
-        print(
-            f"{name}: {args.cases} cases in {time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True
-        )
+            elapsed = time.perf_counter() - start
+            print(f"{name}: {args.cases} cases in {elapsed:.0f} s", file=sys.stderr, flush=True)
     print(f"seed {args.seed}, time limit {args.time_limit:g} s, memory limit {args.memory_limit_mib:g} MiB")
     print(table(summaries))
     return 1 if any(s.count("other") for s in summaries) else 0
