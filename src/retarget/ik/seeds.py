@@ -4,21 +4,15 @@ With the wrist straight, the palm site lies on the forearm axis, so the arm is a
 shoulder + revolute elbow chain: the elbow angle follows from the shoulder-target distance (law
 of cosines) and the elbow may sit anywhere on a circle around the shoulder-target line (the swivel
 angle). For each swivel angle we build the upper arm's orientation and decompose it into the
-avatar's shoulder angles (flexion about -x, then abduct about -y, then twisting about -z).
+avatar's shoulder angles (flexion about -x, then abduct about -y, then twisting about -z), with
+scipy's :class:`~scipy.spatial.transform.Rotation` (intrinsic "XYZ": R = Rx(a) @ Ry(b) @ Rz(c)).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
-
-
-def _euler_xyz(R: npt.NDArray[np.float64]) -> tuple[float, float, float]:
-    """Angles (a, b, c) [rad] with R = Rx(a) @ Ry(b) @ Rz(c)."""
-    b = float(np.arcsin(np.clip(R[0, 2], -1.0, 1.0)))
-    a = float(np.arctan2(-R[1, 2], R[2, 2]))
-    c = float(np.arctan2(-R[0, 1], R[0, 0]))
-    return a, b, c
+from scipy.spatial.transform import Rotation
 
 
 def arm_seeds(
@@ -53,7 +47,7 @@ def arm_seeds(
     e1 = np.cross(direction, helper)
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(direction, e1)
-    seeds = []
+    frames = []
     for k in range(n_swivel):
         phi = 2.0 * np.pi * k / n_swivel
         radial = np.cos(phi) * e1 + np.sin(phi) * e2
@@ -66,8 +60,11 @@ def arm_seeds(
             perpendicular = radial - np.dot(radial, elbow_dir) * elbow_dir
         y_axis = -perpendicular / np.linalg.norm(perpendicular)  # the elbow bends towards -y
         x_axis = np.cross(y_axis, z_axis)
-        R = np.column_stack([x_axis, y_axis, z_axis])
-        a, b, c = _euler_xyz(R)
+        frames.append(np.column_stack([x_axis, y_axis, z_axis]))
+    # At the gimbal lock (b = +-90 deg) scipy puts the whole of a + c into a: still a seed.
+    angles = Rotation.from_matrix(np.array(frames)).as_euler("XYZ", suppress_warnings=True)
+    seeds = []
+    for a, b, c in angles.tolist():
         # R = Rx(a)Ry(b)Rz(c) = Rx(a + pi)Ry(pi - b)Rz(c + pi): both branches are seeds.
         for aa, bb, cc in ((a, b, c), (a + np.pi, np.pi - b, c + np.pi)):
             aa, bb, cc = (float((v + np.pi) % (2.0 * np.pi) - np.pi) for v in (aa, bb, cc))
