@@ -38,6 +38,10 @@ Conventions, and why:
   pointing forward, which is a common pose. Angles are kept continuous from frame to frame: of the
   two equivalent Euler solutions, unwrapped by 360 deg, the one closest to the previous frame is
   written; at the singularity the first angle is held and the third takes the whole rotation.
+  Hinge rotations come from scipy's :class:`~scipy.spatial.transform.Rotation`; the Euler angles
+  are read off the matrix here, not with ``Rotation.as_euler``: within 1e-7 rad of the
+  singularity that sets the third angle to 0 (a jump of the first and third channels where the
+  motion is smooth), where this module's rule keeps them continuous to 1e-9 rad.
 """
 
 from __future__ import annotations
@@ -51,6 +55,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import numpy.typing as npt
+from scipy.spatial.transform import Rotation
 
 from retarget.atomic import write_text_atomic
 from retarget.avatar import Avatar
@@ -161,7 +166,8 @@ class BvhSkeleton:
         out = np.broadcast_to(np.eye(3), (q.shape[0], len(self.joints), 3, 3)).copy()
         for index, joint in enumerate(self.joints):
             for qpos_index, axis in zip(joint.qpos_indices, joint.axes, strict=True):
-                out[:, index] = out[:, index] @ _rodrigues(axis, q[:, qpos_index])
+                hinge = Rotation.from_rotvec(q[:, qpos_index, None] * axis).as_matrix()
+                out[:, index] = out[:, index] @ hinge
         return out
 
     def frames(self, poses: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -360,7 +366,6 @@ def euler_angles_deg(rotations: npt.ArrayLike, order: str = "XYZ") -> npt.NDArra
     singular = cos_b < _GIMBAL_COS
     regular = np.flatnonzero(~singular)
     start = int(regular[0]) if regular.size else 0
-    unit_axes = np.eye(3)
     out = np.empty((r.shape[0], 3))
     # From the first regular frame forwards, then backwards to frame 0 (a clip that starts on the
     # singularity takes its split of first and third angle from the frames after it).
@@ -370,9 +375,7 @@ def euler_angles_deg(rotations: npt.ArrayLike, order: str = "XYZ") -> npt.NDArra
             if singular[f]:
                 a = previous[0] if previous is not None else 0.0
                 b = math.copysign(math.pi / 2.0, sin_b[f])
-                rest = (
-                    _rodrigues(unit_axes[i], np.array([a]))[0] @ _rodrigues(unit_axes[j], np.array([b]))[0]
-                ).T
+                rest = Rotation.from_euler(order[:2], [a, b]).as_matrix().T  # (R_i(a) @ R_j(b))^T
                 m = rest @ r[f]  # = R_k(c)
                 e, g = (k + 1) % 3, (k + 2) % 3
                 candidates = [(a, b, math.atan2(m[g, e], m[e, e]))]
@@ -402,14 +405,6 @@ def _closest(
         if cost < best_cost - 1e-12:
             best, best_cost = angles, cost  # type: ignore[assignment]
     return best
-
-
-def _rodrigues(axis: npt.NDArray[np.float64], angles: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """(n, 3, 3) rotations by ``angles`` [rad] about the unit ``axis``."""
-    x, y, z = axis
-    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
 
 
 def _skeleton_bodies(avatar: Avatar) -> list[int]:
