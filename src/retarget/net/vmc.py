@@ -13,7 +13,9 @@ Coordinates. The avatar (MuJoCo, right-handed) has x = the avatar's left, y = ba
 Unity (left-handed) has X = right, Y = up, Z = forward, and a humanoid faces +Z, so the avatar's
 own right is +X. Positions map as ``(X, Y, Z) = (-x, z, -y)``. That map M has determinant -1, so a
 rotation matrix R becomes ``M R M^T`` and a quaternion ``(w, x, y, z)`` (MuJoCo order) becomes
-``(X, Y, Z, W) = (x, -z, y, w)`` (Unity order x y z w): the vector part is ``-M v``.
+``(X, Y, Z, W) = (x, -z, y, w)`` (Unity order x y z w): the vector part is ``-M v``. Quaternions
+stay in MuJoCo's (w, x, y, z) order, multiplied with ``mujoco.mju_mulQuat``, until the message is
+built.
 
 Bones. Each mapped body's rotation relative to its parent body (from ``data.xquat`` after
 ``mj_kinematics``; every body frame is aligned with the world at the rest pose) is sent as the bone's
@@ -82,11 +84,12 @@ BLEND_SHAPES = ("Blink_L", "Blink_R", "A", "I", "U", "E", "O")
 VISEME_VOWELS = {10: "A", 12: "I", 14: "U", 11: "E", 13: "O"}
 
 _S = np.sqrt(0.5)
-#: Unity-frame offsets (x y z w) of the arm bones: the rest (arms down) relative to the T-pose.
+#: Unity-frame offsets (w, x, y, z) of the arm bones: the rest (arms down) relative to the T-pose.
 _TPOSE_OFFSETS = {
-    **dict.fromkeys(("LeftUpperArm", "LeftLowerArm", "LeftHand"), np.array([0.0, 0.0, _S, _S])),
-    **dict.fromkeys(("RightUpperArm", "RightLowerArm", "RightHand"), np.array([0.0, 0.0, -_S, _S])),
+    **dict.fromkeys(("LeftUpperArm", "LeftLowerArm", "LeftHand"), np.array([_S, 0.0, 0.0, _S])),
+    **dict.fromkeys(("RightUpperArm", "RightLowerArm", "RightHand"), np.array([_S, 0.0, 0.0, -_S])),
 }
+_IDENTITY_WXYZ = np.array([1.0, 0.0, 0.0, 0.0])
 _IDENTITY_XYZW = np.array([0.0, 0.0, 0.0, 1.0])
 
 
@@ -96,31 +99,24 @@ class VmcError(RetargetError):
 
 def quat_mujoco_to_unity(quat_wxyz: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """A rotation in the avatar frame, quaternion (w, x, y, z), as a Unity quaternion (x, y, z, w)."""
-    w, x, y, z = np.asarray(quat_wxyz, dtype=np.float64)
-    return np.array([x, -z, y, w])
+    return _xyzw(_to_unity_wxyz(np.asarray(quat_wxyz, dtype=np.float64)))
+
+
+def _to_unity_wxyz(quat_wxyz: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """The avatar-frame rotation (w, x, y, z) in Unity's frame, still (w, x, y, z)."""
+    w, x, y, z = quat_wxyz
+    return np.array([w, x, -z, y])
+
+
+def _xyzw(quat_wxyz: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Unity's component order (x, y, z, w), at the edge: the OSC message."""
+    return quat_wxyz[[1, 2, 3, 0]]
 
 
 def position_mujoco_to_unity(pos: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """A position in the avatar frame [m] in Unity coordinates [m]."""
     x, y, z = np.asarray(pos, dtype=np.float64)
     return np.array([-x, z, -y])
-
-
-def _mul_xyzw(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
-def _conj_xyzw(q: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    return np.array([-q[0], -q[1], -q[2], q[3]])
 
 
 @dataclass(frozen=True)
@@ -160,9 +156,10 @@ class VmcPoser:
         self._jaw = avatar.joint("open_jaw")
 
     def _offset(self, bone: str | None) -> npt.NDArray[np.float64]:
+        """The bone's T-pose offset (w, x, y, z) in Unity's frame."""
         if not self.tpose or bone is None:
-            return _IDENTITY_XYZW
-        return _TPOSE_OFFSETS.get(bone, _IDENTITY_XYZW)
+            return _IDENTITY_WXYZ
+        return _TPOSE_OFFSETS.get(bone, _IDENTITY_WXYZ)
 
     def bones(self, qpos: npt.ArrayLike) -> list[BonePose]:
         """The mapped bones' local positions and rotations at pose ``qpos`` (nq,) [rad, m]."""
@@ -172,13 +169,18 @@ class VmcPoser:
         out = []
         relative = np.empty(4)
         parent_inv = np.empty(4)
+        offset_inv = np.empty(4)
+        local = np.empty(4)
         for bone, body_id, parent_id, parent_bone in self._bones:
             mujoco.mju_negQuat(parent_inv, data.xquat[parent_id])
             mujoco.mju_mulQuat(relative, parent_inv, data.xquat[body_id])
-            local = quat_mujoco_to_unity(relative)
-            local = _mul_xyzw(_mul_xyzw(_conj_xyzw(self._offset(parent_bone)), local), self._offset(bone))
-            local /= np.linalg.norm(local)
-            out.append(BonePose(bone, position_mujoco_to_unity(model.body_pos[body_id]), local))
+            # O_parent^-1 R_local O_bone, in Unity's frame
+            mujoco.mju_negQuat(offset_inv, self._offset(parent_bone))
+            mujoco.mju_mulQuat(local, offset_inv, _to_unity_wxyz(relative))
+            mujoco.mju_mulQuat(local, local, self._offset(bone))
+            rotation = _xyzw(local)
+            rotation /= np.linalg.norm(rotation)
+            out.append(BonePose(bone, position_mujoco_to_unity(model.body_pos[body_id]), rotation))
         return out
 
     def blend_shapes(self, qpos: npt.ArrayLike, fap: FbaFrame | None = None) -> dict[str, float]:
