@@ -199,6 +199,27 @@ def test_truncated_data_is_read_with_a_warning(tmp_path, caplog):
     assert "truncated WAV data" in caplog.text
 
 
+@pytest.mark.parametrize("cut", [1, 2, 3])
+def test_a_file_cut_inside_its_last_frame_is_read_up_to_it(tmp_path, caplog, cut):
+    good = write_pcm(tmp_path / "good.wav", 0.1 * np.ones((1000, 2)))  # 16-bit stereo: 4 bytes a frame
+    cut_file = tmp_path / "cut.wav"
+    cut_file.write_bytes(good.read_bytes()[: -(400 + cut)])
+    audio = read_wav(cut_file)
+    assert audio.samples.size == 899  # 100 whole frames lost, and the one cut
+    np.testing.assert_allclose(audio.samples, 0.1, atol=SAMPLE_TOL)
+    assert "truncated WAV data" in caplog.text
+
+
+def test_data_before_fmt_is_a_clear_error(tmp_path):
+    good = write_pcm(tmp_path / "good.wav", np.zeros(100)).read_bytes()
+    fmt_start = good.index(b"fmt ")
+    fmt = good[fmt_start : fmt_start + 8 + struct.unpack("<I", good[fmt_start + 4 : fmt_start + 8])[0]]
+    swapped = tmp_path / "swapped.wav"
+    swapped.write_bytes(good[:fmt_start] + good[fmt_start + len(fmt) :] + fmt)
+    with pytest.raises(AudioFormatError, match=r"swapped\.wav: broken or truncated WAV file"):
+        read_wav(swapped)
+
+
 def test_text_file_named_wav_is_a_clear_error(tmp_path):
     fake = tmp_path / "notes.wav"
     fake.write_text("this is not audio\n")

@@ -1,10 +1,9 @@
 """Speech audio in: WAV reading, mono mix-down, per-frame acoustic features, voice activity.
 
-:func:`read_wav` reads PCM WAV (8-bit unsigned, 16/24/32-bit signed) with the standard library
-``wave`` module and, where ``wave`` refuses the file, IEEE-float WAV (32/64-bit) and
-``WAVE_FORMAT_EXTENSIBLE`` files with a small RIFF chunk reader of its own. Channels are averaged
-to mono; samples are scaled to [-1, 1]. :func:`audio_from_samples` takes an in-memory array (for
-live microphone input).
+:func:`read_wav` reads WAV files with :func:`scipy.io.wavfile.read`: PCM of 1 to 64 bits (8-bit
+and lower unsigned), IEEE float 32/64-bit, ``WAVE_FORMAT_EXTENSIBLE``; a file cut short is read
+up to its last whole frame, with a warning in the log. Channels are averaged to mono; samples are
+scaled to [-1, 1]. :func:`audio_from_samples` takes an in-memory array (for live microphone input).
 
 :func:`analyse` measures, on a regular grid of analysis frames (10 ms hop), the features the
 viseme classifier uses:
@@ -17,7 +16,8 @@ viseme classifier uses:
   searched over 60-400 Hz;
 - formants (the four lowest resonances) by LPC: the signal resampled to 11025 Hz (FFT
   resampling), pre-emphasised from 50 Hz, Hamming-windowed 25 ms, order-10
-  autocorrelation-method LPC (Levinson-Durbin), the roots of the predictor polynomial
+  autocorrelation-method LPC (the Toeplitz normal equations, by ``scipy.linalg.solve_toeplitz``'s
+  Levinson recursion), the roots of the predictor polynomial
   (``numpy.roots``) with bandwidth < 500 Hz taken as formants (like Praat's ``To Formant``
   with 5 formants up to 5.5 kHz, but autocorrelation instead of Burg).
 
@@ -27,16 +27,18 @@ viseme classifier uses:
 
 from __future__ import annotations
 
+import io
 import logging
 import math
-import struct
-import wave
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
+import scipy.io.wavfile
+import scipy.linalg
 
 from retarget.exceptions import FileFormatError, RetargetError
 
@@ -74,10 +76,7 @@ MIN_VOICED_S = 0.04
 SILENCE_DB = -120.0
 """Energy given to an all-zero window [dBFS]."""
 _CHUNK = 500  # analysis frames per batch: bounded memory for long recordings
-
-_WAVE_FORMAT_PCM = 1
-_WAVE_FORMAT_IEEE_FLOAT = 3
-_WAVE_FORMAT_EXTENSIBLE = 0xFFFE
+_MAX_PARTIAL_FRAME_BYTES = 64  # a cut-off last frame of up to this many bytes is dropped
 
 
 class AudioError(RetargetError):
@@ -160,8 +159,9 @@ def read_wav(path: str | Path) -> Audio:
     """Read a WAV file as mono audio in [-1, 1].
 
     Raises:
-        AudioFormatError: the file cannot be opened, is not RIFF/WAVE, is truncated, or holds a
-            sample format other than PCM 8/16/24/32-bit or IEEE float 32/64-bit.
+        AudioFormatError: the file cannot be opened, is not RIFF/WAVE, is broken or truncated
+            before its samples, holds no samples, NaN or infinite ones, or a sample format
+            other than PCM or IEEE float 32/64-bit.
     """
     path = Path(path)
     try:
@@ -172,80 +172,59 @@ def read_wav(path: str | Path) -> Audio:
         raise AudioFormatError(
             path, None, f"not a WAV file: expected a RIFF/WAVE header, found {data[:12]!r}"
         )
-    try:
-        with wave.open(str(path), "rb") as reader:
-            channels, width = reader.getnchannels(), reader.getsampwidth()
-            rate, n_frames = reader.getframerate(), reader.getnframes()
-            frames = reader.readframes(n_frames)
-    except (wave.Error, EOFError, struct.error):
-        # wave reads PCM only (no float, no WAVE_FORMAT_EXTENSIBLE before Python 3.12) and
-        # reports broken files tersely: read the chunks ourselves and say what is wrong.
-        return _read_riff(path, data)
-    if channels < 1 or len(frames) < channels * width * n_frames:
-        return _read_riff(path, data)
-    return _decode(path, frames, _WAVE_FORMAT_PCM, channels, width, rate)
-
-
-def _read_riff(path: Path, data: bytes) -> Audio:
-    """Parse the RIFF chunks of a WAV file (the formats ``wave`` refuses)."""
-    fmt: tuple[int, int, int, int] | None = None
-    offset = 12
-    while offset + 8 <= len(data):
-        chunk_id, size = data[offset : offset + 4], struct.unpack("<I", data[offset + 4 : offset + 8])[0]
-        body = data[offset + 8 : offset + 8 + size]
-        if chunk_id == b"fmt ":
-            if len(body) < 16:
-                raise AudioFormatError(path, None, f"truncated 'fmt ' chunk: {len(body)} of 16+ bytes")
-            tag, channels, rate, _, _, bits = struct.unpack("<HHIIHH", body[:16])
-            if tag == _WAVE_FORMAT_EXTENSIBLE:
-                if len(body) < 26:
-                    raise AudioFormatError(path, None, "WAVE_FORMAT_EXTENSIBLE 'fmt ' chunk too short")
-                tag = struct.unpack("<H", body[24:26])[0]  # first two bytes of the sub-format GUID
-            fmt = (tag, channels, rate, bits)
-        elif chunk_id == b"data":
-            if fmt is None:
-                raise AudioFormatError(path, None, "'data' chunk before any 'fmt ' chunk")
-            tag, channels, rate, bits = fmt
-            if bits % 8 or channels < 1:
-                raise AudioFormatError(path, None, f"{bits}-bit samples in {channels} channels")
-            if len(body) < size:
-                logger.warning(
-                    "%s: truncated WAV data, %d of %d bytes; reading what is there", path, len(body), size
-                )
-            return _decode(path, body, tag, channels, bits // 8, rate)
-        offset += 8 + size + (size & 1)
-    missing = "'fmt '" if fmt is None else "'data'"
-    raise AudioFormatError(path, None, f"broken or truncated WAV file: no {missing} chunk")
-
-
-def _decode(path: Path, frames: bytes, tag: int, channels: int, width: int, rate: int) -> Audio:
-    usable = len(frames) - len(frames) % (channels * width)
-    if usable == 0:
+    rate, samples = _wavfile_read(path, data)
+    if samples.size == 0:
         raise AudioFormatError(path, None, "the WAV file holds no audio samples (truncated?)")
-    raw = np.frombuffer(frames[:usable], dtype=np.uint8)
-    if tag == _WAVE_FORMAT_PCM and width == 1:
-        x = (raw.astype(np.float64) - 128.0) / 128.0
-    elif tag == _WAVE_FORMAT_PCM and width in (2, 4):
-        x = np.frombuffer(frames[:usable], dtype=f"<i{width}").astype(np.float64) / 2.0 ** (8 * width - 1)
-    elif tag == _WAVE_FORMAT_PCM and width == 3:
-        b = raw.reshape(-1, 3).astype(np.int32)
-        x = ((b[:, 0] | (b[:, 1] << 8) | (b[:, 2] << 16)) << 8 >> 8).astype(np.float64) / 2.0**23
-    elif tag == _WAVE_FORMAT_IEEE_FLOAT and width in (4, 8):
-        x = np.frombuffer(frames[:usable], dtype=f"<f{width}").astype(np.float64)
+    if samples.dtype == np.uint8:
+        x = (samples.astype(np.float64) - 128.0) / 128.0
+    elif np.issubdtype(samples.dtype, np.signedinteger):
+        # scipy returns integer samples left-justified in their container (24-bit in int32)
+        x = samples.astype(np.float64) / 2.0 ** (8 * samples.dtype.itemsize - 1)
     else:
-        kind = {_WAVE_FORMAT_PCM: "PCM", _WAVE_FORMAT_IEEE_FLOAT: "float"}.get(tag, f"format tag {tag}")
-        raise AudioFormatError(
-            path,
-            None,
-            f"unsupported sample format {kind} with {8 * width} bits; expected PCM 8/16/24/32-bit "
-            "or IEEE float 32/64-bit",
-        )
+        x = samples.astype(np.float64)
     if not np.all(np.isfinite(x)):
         raise AudioFormatError(path, None, "the WAV file holds NaN or infinite float samples")
     try:
-        return Audio(samples=x.reshape(-1, channels).mean(axis=1), sample_rate=rate, source=str(path))
+        return Audio(samples=x.reshape(x.shape[0], -1).mean(axis=1), sample_rate=rate, source=str(path))
     except AudioError as err:
         raise AudioFormatError(path, None, str(err)) from err
+
+
+def _wavfile_read(path: Path, data: bytes) -> tuple[int, npt.NDArray[np.generic]]:
+    """``scipy.io.wavfile.read`` of ``data``; its failures as :class:`AudioFormatError`.
+
+    A file cut inside its last frame is read without that frame (scipy refuses it whole).
+    """
+    for cut in range(_MAX_PARTIAL_FRAME_BYTES):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", scipy.io.wavfile.WavFileWarning)
+            try:
+                rate, samples = scipy.io.wavfile.read(io.BytesIO(data[: len(data) - cut]))
+            except ValueError as err:
+                partial = "multiple of element size" in str(err) or "cannot reshape" in str(err)
+                if partial and cut + 1 < min(len(data), _MAX_PARTIAL_FRAME_BYTES):
+                    continue
+                if "format" in str(err).lower() or "bit depth" in str(err).lower():
+                    raise AudioFormatError(
+                        path,
+                        None,
+                        f"unsupported sample format ({err}); expected PCM or IEEE float 32/64-bit",
+                    ) from err
+                raise AudioFormatError(path, None, f"broken or truncated WAV file: {err}") from err
+            except Exception as err:  # noqa: BLE001 - the parser's other failures on a corrupt file
+                # (struct.error, EOFError, and in scipy 1.17 UnboundLocalError for a 'data' chunk
+                # before any 'fmt ' chunk)
+                raise AudioFormatError(
+                    path, None, f"broken or truncated WAV file ({type(err).__name__}: {err})"
+                ) from err
+        for warning in caught:
+            message = str(warning.message)
+            if "EOF prematurely" in message:
+                logger.warning("%s: truncated WAV data (%s); reading what is there", path, message)
+            else:
+                logger.warning("%s: %s", path, message)
+        return int(rate), samples
+    raise AssertionError("unreachable: the last cut raises")  # pragma: no cover
 
 
 def resample(x: npt.ArrayLike, rate_in: float, rate_out: float) -> npt.NDArray[np.float64]:
@@ -444,20 +423,20 @@ def _pitch(y: npt.NDArray[np.float64], rate: float, times: npt.NDArray[np.float6
     return strength, rate / lags[best]
 
 
-def _levinson(r: npt.NDArray[np.float64], order: int) -> npt.NDArray[np.float64] | None:
-    """Predictor polynomial [1, a1, ..., ap] from autocorrelation r (None if singular)."""
-    a = np.zeros(order + 1)
-    a[0] = 1.0
-    err = r[0]
-    if err <= 0:
+def _lpc(r: npt.NDArray[np.float64], order: int) -> npt.NDArray[np.float64] | None:
+    """Predictor polynomial [1, a1, ..., ap] from autocorrelation r (None if singular).
+
+    The autocorrelation-method normal equations ``toeplitz(r[:p]) a = -r[1:p+1]``, solved by
+    scipy's Levinson recursion; ``None`` where they are singular or the prediction error
+    ``r0 + a . r[1:]`` is not positive (not a valid autocorrelation).
+    """
+    try:
+        a = scipy.linalg.solve_toeplitz(r[:order], -r[1 : order + 1], check_finite=False)
+    except np.linalg.LinAlgError:
         return None
-    for i in range(1, order + 1):
-        k = -(r[i] + np.dot(a[1:i], r[i - 1 : 0 : -1])) / err
-        a[1 : i + 1] = a[1 : i + 1] + k * a[i - 1 :: -1][:i]
-        err *= 1.0 - k * k
-        if err <= 0:
-            return None
-    return a
+    if not (np.all(np.isfinite(a)) and r[0] + np.dot(a, r[1 : order + 1]) > 0):
+        return None
+    return np.concatenate([[1.0], a])
 
 
 def _formants(emphasised: npt.NDArray[np.float64], rate: float, times: npt.NDArray[np.float64]):
@@ -472,7 +451,7 @@ def _formants(emphasised: npt.NDArray[np.float64], rate: float, times: npt.NDArr
         r[0] *= 1.0 + LPC_NOISE_FLOOR
         if r[0] <= 1e-12:
             continue
-        a = _levinson(r, order)
+        a = _lpc(r, order)
         if a is None:
             continue
         roots = np.roots(a)
