@@ -122,7 +122,19 @@ def test_offscreen_buffer_cameras_and_the_papers_operator_camera(avatar):
     view = -data.cam_xmat[cam].reshape(3, 3)[:, 2]  # cameras look along their -z
     assert math.degrees(math.asin(-view[2])) == pytest.approx(30.0)
     assert view[1] > 0  # towards the avatar, which faces -y
-    assert model.camera("front").id >= 0
+    # The default render camera ("front") faces the avatar level and frames its head and hands.
+    front = model.camera("front").id
+    R_wc = data.cam_xmat[front].reshape(3, 3)
+    np.testing.assert_allclose(-R_wc[:, 2], [0.0, 1.0, 0.0], atol=1e-9)  # level, towards the avatar
+    half_fovy = math.radians(model.cam_fovy[front]) / 2
+    half_fovx = math.atan(math.tan(half_fovy) * 4 / 3)  # the default 640x480 render
+    head_top = data.xpos[model.body("skull").id].copy()
+    head_top[2] = avatar.height_m
+    points = {"head top": head_top, **{s: avatar.site_position(data, f"{s}_hand") for s in ("r", "l")}}
+    for name, point in points.items():
+        x, y, depth = R_wc.T @ (point - data.cam_xpos[front]) * [1, 1, -1]
+        assert depth > 0, name
+        assert abs(math.atan2(x, depth)) < half_fovx and abs(math.atan2(y, depth)) < half_fovy, name
 
 
 def test_fapu_measured_on_the_neutral_face(avatar):
