@@ -1,8 +1,8 @@
-"""A seeded mutation fuzzer for the file readers: ``.bap``, ``.fap`` (``retarget inspect``) and BVH.
+"""A seeded mutation fuzzer for the file readers: ``.bap``, ``.fap`` (``retarget inspect``), BVH, WAV.
 
-Seeds are the real files in ``../shared/data`` (``fba/**/*.bap``, ``fba/**/*.fap``, ``bvh/*.bvh``),
-the project's own gesture files (``src/retarget/gestures``) and, for BVH, a file the project's
-writer makes from a gesture. Each case takes one seed and stacks 1-3 mutations: bit flips, byte
+Seeds are the real files in ``../shared/data`` (``fba/**/*.bap``, ``fba/**/*.fap``, ``bvh/*.bvh``,
+the speech WAVs), the project's own gesture files (``src/retarget/gestures``) and, for BVH, a file
+the project's writer makes from a gesture. Each case takes one seed and stacks 1-3 mutations: bit flips, byte
 insertions and deletions, duplicated, deleted, swapped or truncated lines, numbers beyond int64
 (``1e400``, 400- and 5,000-digit integers, ``nan``), long whitespace runs (up to 100,000
 characters, aimed at the header line), a file joined into one line, unicode digits (``²``,
@@ -16,7 +16,7 @@ per case with :mod:`tracemalloc` (Python and numpy allocations).
 
 Usage::
 
-    python scripts/fuzz_readers.py --cases 20000 --seed 1 [--readers bap fap bvh] [--time-limit 5]
+    python scripts/fuzz_readers.py --cases 20000 --seed 1 [--readers bap fap bvh wav] [--time-limit 5]
 
 Prints one row per reader: cases, accepted (read without error), project errors, other
 exceptions, slowest case [ms], peak memory of one case [MiB]; then each kind of other exception
@@ -46,7 +46,11 @@ DEFAULT_DATA = REPO.parent / "shared" / "data"
 GESTURES = REPO / "src" / "retarget" / "gestures"
 sys.path.insert(0, str(REPO / "tests"))  # the BVH reader is a test oracle (tests/bvh_oracle.py)
 
+from bvh_oracle import read_bvh  # noqa: E402
+
+from retarget.behaviours.audio import read_wav  # noqa: E402
 from retarget.exceptions import RetargetError  # noqa: E402
+from retarget.fba import describe  # noqa: E402
 
 MAX_MUTANT_BYTES = 4 << 20
 """Mutants are kept below this size [bytes] (a duplicated line is repeated fewer times)."""
@@ -278,15 +282,7 @@ MUTATIONS: tuple[Callable[[np.random.Generator, bytes, Context], bytes], ...] = 
 
 
 def _read_fba(path: Path) -> object:
-    from retarget.fba import describe
-
     return describe(path)  # what `retarget inspect FILE` prints: reads the file, then reports
-
-
-def _read_bvh(path: Path) -> object:
-    from bvh_oracle import read_bvh
-
-    return read_bvh(path)
 
 
 @dataclass(frozen=True)
@@ -301,12 +297,15 @@ class Reader:
 READERS = {
     "bap": Reader("bap", _read_fba, ("fba/**/*.bap",)),
     "fap": Reader("fap", _read_fba, ("fba/**/*.fap",)),
-    "bvh": Reader("bvh", _read_bvh, ("bvh/*.bvh",)),
+    "bvh": Reader("bvh", read_bvh, ("bvh/*.bvh",)),
+    "wav": Reader("wav", read_wav, ("speech/*.wav", "fba/xface/*.wav")),
 }
 
 
 def _trim(data: bytes, kind: str, frames: int) -> bytes:
     """The seed with only its first ``frames`` frames (and the count fixed): quick to read."""
+    if kind == "wav":
+        return data  # binary, and quick to read whole
     lines = data.split(b"\n")
     if kind == "bvh":
         motion = next((i for i, line in enumerate(lines) if line.strip() == b"MOTION"), None)
@@ -339,7 +338,7 @@ def seeds(reader: Reader, data_dir: Path, work: Path, *, trim: bool = False) -> 
     paths = sorted({p for pattern in reader.patterns for p in data_dir.glob(pattern) if p.is_file()})
     if reader.name in ("bap", "fap"):
         paths += sorted(GESTURES.glob(f"*.{reader.name}"))
-    else:
+    elif reader.name == "bvh":
         paths.append(_project_bvh(work))
     out = []
     for path in paths:

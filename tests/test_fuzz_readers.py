@@ -1,4 +1,4 @@
-"""The readers under a seeded mutation fuzzer (scripts/fuzz_readers.py): .bap, .fap and BVH.
+"""The readers under a seeded mutation fuzzer (scripts/fuzz_readers.py): .bap, .fap, BVH and WAV.
 
 Each mutant of the real files in ../shared/data (and of the project's own gestures) must be read
 or refused with the project's own error, each within a time bound. The suite runs a seeded share
@@ -18,7 +18,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SEED = int(os.environ.get("RETARGET_FUZZ_SEED", "13"))
-CASES = {"bap": 1_500, "fap": 1_500, "bvh": 1_000}
+CASES = {"bap": 1_500, "fap": 1_500, "bvh": 1_000, "wav": 500}
 """Cases per reader in the suite (scaled by RETARGET_FUZZ_SCALE, e.g. 10 for a long run)."""
 SCALE = float(os.environ.get("RETARGET_FUZZ_SCALE", "1"))
 CASE_TIME_LIMIT_S = 5.0  # [s] per case; a slower case is interrupted and fails the test
@@ -58,7 +58,7 @@ def _mutants(fuzz, reader, shared_data, tmp_path, n):
     return [fuzz.mutant(SEED, reader, case, corpus)[1] for case in range(n)]
 
 
-@pytest.mark.parametrize("reader", sorted(CASES))
+@pytest.mark.parametrize("reader", ["bap", "bvh", "fap"])
 def test_the_mutants_hold_the_inputs_that_broke_the_readers(shared_data, tmp_path, reader):
     """Issue 13's findings: numbers past int64, 1e400, 4,301+ digits, 30,000-space runs, unicode digits."""
     fuzz = load_fuzzer()
@@ -92,7 +92,7 @@ def test_the_script_prints_its_table(shared_data, capsys):
     fuzz = load_fuzzer()
     assert fuzz.main(["--cases", "30", "--trim", "--seed", "3", "--data", str(shared_data)]) == 0
     out = capsys.readouterr().out
-    for reader in ("bap", "fap", "bvh"):
+    for reader in ("bap", "fap", "bvh", "wav"):
         row = re.search(rf"^{reader} +30 +(\d+) +(\d+) +0 +[\d.]+ +[\d.]+$", out, re.MULTILINE)
         assert row, out
         assert int(row[1]) + int(row[2]) == 30
