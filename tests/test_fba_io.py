@@ -510,6 +510,21 @@ def test_header_name_keeps_its_inner_spaces(tmp_path, header, name):
     assert read_bap(path).name == name
 
 
+@pytest.mark.parametrize(
+    "value_line",
+    ["0 1 9223372036854775808", "0 1e400 2", f"0 1 {'7' * 4301}", f"{'1' * 5000} 1 2"],
+    ids=["beyond_int64", "1e400", "4301_digits", "5000_digit_frame"],
+)
+def test_retarget_inspect_reports_a_bad_number_in_one_line(tmp_path, capsys, value_line):
+    from retarget import cli
+
+    path = write_text(tmp_path, "bad.bap", f"3.1 b 25 1\n{GOOD_MASK}\n{value_line}\n")
+    assert cli.main(["inspect", str(path)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"retarget: error: {path}:3: ")
+    assert len(err) < 300  # the number is cut in the message
+
+
 def test_missing_file_is_a_format_error(tmp_path):
     with pytest.raises(FbaFormatError, match=r"cannot read the file"):
         read_fba(tmp_path / "nope.bap")
