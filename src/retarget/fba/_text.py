@@ -129,21 +129,21 @@ def _parse_header(path: Path, line: TextLine) -> Header:
     fps = float(fps_token) if _FLOAT.fullmatch(fps_token) else math.nan
     if not (math.isfinite(fps) and fps > 0):
         raise FbaFormatError(
-            path, line.number, f"header fps {shorten(fps_token)!r} is not a positive number [frames/s]"
+            path, line.number, f"header fps {_shorten(fps_token)!r} is not a positive number [frames/s]"
         )
     n_frames = _whole_number(count_token)
     if n_frames is None or n_frames < 0:
         raise FbaFormatError(
             path,
             line.number,
-            f"header frame count {shorten(count_token)!r} is not a whole number from 0 to {VALUE_LIMIT}",
+            f"header frame count {_shorten(count_token)!r} is not a whole number from 0 to {VALUE_LIMIT}",
         )
     # The name is what lies between the version and the last two tokens, inner spaces kept.
     name = line.text.split(None, 1)[1].rsplit(None, 2)[0].strip() if len(tokens) >= 4 else ""
     return Header(tokens[0], name, fps, n_frames, line.number)
 
 
-def shorten(token: str, limit: int = 40) -> str:
+def _shorten(token: str, limit: int = 40) -> str:
     """``token`` for an error message: cut to ``limit`` characters, with its length when cut."""
     return token if len(token) <= limit else f"{token[: limit - 10]}...({len(token)} characters)"
 
@@ -230,7 +230,7 @@ def parse_flags(raw: RawFile, line: TextLine, frame: int) -> list[bool]:
             raise FbaFormatError(
                 raw.path,
                 line.number,
-                f"expected the mask line of frame {frame} (0/1 flags), found {shorten(token)!r} as flag "
+                f"expected the mask line of frame {frame} (0/1 flags), found {_shorten(token)!r} as flag "
                 f"{position}",
             )
     return [token == "1" for token in line.tokens]
@@ -243,7 +243,7 @@ def parse_values(raw: RawFile, line: TextLine, quirks: list[str]) -> tuple[int, 
     ``quirks``.
 
     Raises:
-        FbaFormatError: a token that is not a number.
+        FbaFormatError: a token that is not an ASCII number, or one beyond +-:data:`VALUE_LIMIT`.
     """
     frame_token = line.tokens[0]
     number = _whole_number(frame_token)
@@ -251,7 +251,7 @@ def parse_values(raw: RawFile, line: TextLine, quirks: list[str]) -> tuple[int, 
         raise FbaFormatError(
             raw.path,
             line.number,
-            f"expected a whole frame number first (within +-{VALUE_LIMIT}), found {shorten(frame_token)!r}",
+            f"expected a whole frame number first (within +-{VALUE_LIMIT}), found {_shorten(frame_token)!r}",
         )
     values = []
     for position, token in enumerate(line.tokens[1:], start=1):
@@ -268,7 +268,7 @@ def parse_values(raw: RawFile, line: TextLine, quirks: list[str]) -> tuple[int, 
                 problem = f"beyond the range +-{VALUE_LIMIT} of a parameter value"
             else:
                 problem = "expected an integer parameter value"
-            raise FbaFormatError(raw.path, line.number, f"value {position} is {shorten(token)!r}: {problem}")
+            raise FbaFormatError(raw.path, line.number, f"value {position} is {_shorten(token)!r}: {problem}")
         values.append(value)
     return number, values
 
