@@ -190,41 +190,54 @@ def read_wav(path: str | Path) -> Audio:
         raise AudioFormatError(path, None, str(err)) from err
 
 
+class _PartialFrame(Exception):
+    """scipy refused data that ends inside a frame."""
+
+
 def _wavfile_read(path: Path, data: bytes) -> tuple[int, npt.NDArray[np.generic]]:
     """``scipy.io.wavfile.read`` of ``data``; its failures as :class:`AudioFormatError`.
 
-    A file cut inside its last frame is read without that frame (scipy refuses it whole).
+    A file cut inside its last frame is read without that frame (scipy refuses it whole): the
+    cut-off bytes are dropped one at a time, up to a frame of :data:`_MAX_PARTIAL_FRAME_BYTES`.
     """
-    for cut in range(_MAX_PARTIAL_FRAME_BYTES):
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", scipy.io.wavfile.WavFileWarning)
-            try:
-                rate, samples = scipy.io.wavfile.read(io.BytesIO(data[: len(data) - cut]))
-            except ValueError as err:
-                partial = "multiple of element size" in str(err) or "cannot reshape" in str(err)
-                if partial and cut + 1 < min(len(data), _MAX_PARTIAL_FRAME_BYTES):
-                    continue
-                if "format" in str(err).lower() or "bit depth" in str(err).lower():
-                    raise AudioFormatError(
-                        path,
-                        None,
-                        f"unsupported sample format ({err}); expected PCM or IEEE float 32/64-bit",
-                    ) from err
-                raise AudioFormatError(path, None, f"broken or truncated WAV file: {err}") from err
-            except Exception as err:  # noqa: BLE001 - the parser's other failures on a corrupt file
-                # (struct.error, EOFError, and in scipy 1.17 UnboundLocalError for a 'data' chunk
-                # before any 'fmt ' chunk)
+    for cut in range(min(_MAX_PARTIAL_FRAME_BYTES, len(data))):
+        try:
+            return _wavfile_read_once(path, data[: len(data) - cut])
+        except _PartialFrame:
+            continue
+    raise AudioFormatError(
+        path,
+        None,
+        f"truncated WAV file: it ends inside a frame of more than {_MAX_PARTIAL_FRAME_BYTES} bytes",
+    )
+
+
+def _wavfile_read_once(path: Path, data: bytes) -> tuple[int, npt.NDArray[np.generic]]:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", scipy.io.wavfile.WavFileWarning)
+        try:
+            rate, samples = scipy.io.wavfile.read(io.BytesIO(data))
+        except ValueError as err:
+            text = str(err)
+            if "multiple of element size" in text or "cannot reshape" in text:
+                raise _PartialFrame from err
+            if "format" in text.lower() or "bit depth" in text.lower():
                 raise AudioFormatError(
-                    path, None, f"broken or truncated WAV file ({type(err).__name__}: {err})"
+                    path, None, f"unsupported sample format ({err}); expected PCM or IEEE float 32/64-bit"
                 ) from err
-        for warning in caught:
-            message = str(warning.message)
-            if "EOF prematurely" in message:
-                logger.warning("%s: truncated WAV data (%s); reading what is there", path, message)
-            else:
-                logger.warning("%s: %s", path, message)
-        return int(rate), samples
-    raise AssertionError("unreachable: the last cut raises")  # pragma: no cover
+            raise AudioFormatError(path, None, f"broken or truncated WAV file: {err}") from err
+        except Exception as err:  # noqa: BLE001 - the parser's other failures on a corrupt file:
+            # struct.error, EOFError, and in scipy 1.17 UnboundLocalError when no chunk is 'fmt '
+            raise AudioFormatError(
+                path, None, f"broken or truncated WAV file ({type(err).__name__}: {err})"
+            ) from err
+    for warning in caught:
+        message = str(warning.message)
+        if "EOF prematurely" in message:
+            logger.warning("%s: truncated WAV data (%s); reading what is there", path, message)
+        else:
+            logger.warning("%s: %s", path, message)
+    return int(rate), samples
 
 
 def resample(x: npt.ArrayLike, rate_in: float, rate_out: float) -> npt.NDArray[np.float64]:
