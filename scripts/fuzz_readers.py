@@ -11,8 +11,11 @@ A case is fully determined by (seed, reader, case number): ``--replay bap:1234``
 
 Per case the reader must return or raise the project's own error (:class:`RetargetError`);
 anything else, a case slower than the time limit (it is interrupted) or one over the memory limit
-(the address space is capped, so a big allocation fails), counts as "other". Memory is measured
-per case with :mod:`tracemalloc` (Python and numpy allocations).
+(the address space is capped at its size before the case plus the limit, so a big allocation
+fails), counts as "other". Memory is measured per case as the rise of the process' peak resident
+set (``VmHWM``, reset before each case through ``/proc/self/clear_refs``; Linux): what the case
+touched, Python, numpy and C alike, at no cost to its time (``tracemalloc`` made BVH cases 5x
+slower); heap that earlier cases freed but the allocator kept is reused uncounted.
 
 Usage::
 
@@ -34,7 +37,6 @@ import signal
 import sys
 import tempfile
 import time
-import tracemalloc
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -373,6 +375,25 @@ def mutant(
 # -- running -----------------------------------------------------------------------------------
 
 
+PEAK_RSS_RESETTABLE = Path("/proc/self/clear_refs").exists()
+
+
+def _status_bytes(field: str) -> int:
+    """A ``kB`` field of ``/proc/self/status`` (``VmRSS``, ``VmHWM``) [bytes]."""
+    with open("/proc/self/status") as status:
+        for line in status:
+            if line.startswith(field + ":"):
+                return int(line.split()[1]) * 1024
+    raise KeyError(field)
+
+
+def reset_peak_rss() -> int:
+    """Set the peak resident set (``VmHWM``) to the current one; returns that [bytes]."""
+    with open("/proc/self/clear_refs", "w") as clear_refs:
+        clear_refs.write("5")
+    return _status_bytes("VmRSS")
+
+
 class CaseTimeout(BaseException):
     """Raised in a case that runs past the time limit (a BaseException: no reader catches it)."""
 
@@ -395,7 +416,7 @@ def time_limit(seconds: float) -> Iterator[None]:
 
 @dataclass
 class Outcome:
-    """One case: what happened, how long it took [s] and its peak allocation [bytes]."""
+    """One case: what happened, how long it took [s] and its peak resident-set rise [bytes]."""
 
     case: int
     seed_file: str
@@ -429,15 +450,23 @@ class Summary:
 
 
 def run_case(
-    reader: Reader, path: Path, *, time_limit_s: float, trace_memory: bool
+    reader: Reader,
+    path: Path,
+    *,
+    time_limit_s: float,
+    measure_memory: bool,
+    memory_limit_bytes: int | None = None,
 ) -> tuple[str, str, float, int]:
-    """Read ``path``: (kind, error text, seconds, peak traced bytes)."""
-    if trace_memory:
-        tracemalloc.reset_peak()
-        base = tracemalloc.get_traced_memory()[0]
+    """Read ``path``: (kind, error text, seconds, peak resident-set rise [bytes]).
+
+    ``memory_limit_bytes`` caps the address space at its size before the case plus this much.
+    """
+    if measure_memory:
+        base = reset_peak_rss()
     start = time.perf_counter()
     try:
-        with time_limit(time_limit_s):
+        cap = memory_cap(memory_limit_bytes) if memory_limit_bytes else contextlib.nullcontext()
+        with cap, time_limit(time_limit_s):
             reader.read(path)
         kind, error = "accepted", ""
     except RetargetError as err:
@@ -445,7 +474,7 @@ def run_case(
     except (Exception, CaseTimeout, RecursionError, MemoryError) as err:  # noqa: BLE001 - what we count
         kind, error = "other", f"{type(err).__name__}: {err}"
     seconds = time.perf_counter() - start
-    peak = tracemalloc.get_traced_memory()[1] - base if trace_memory else 0
+    peak = max(0, _status_bytes("VmHWM") - base) if measure_memory else 0
     return kind, error, seconds, peak
 
 
@@ -456,11 +485,15 @@ def fuzz(
     seed: int,
     data_dir: Path = DEFAULT_DATA,
     time_limit_s: float = TIME_LIMIT_S,
-    trace_memory: bool = True,
+    measure_memory: bool = True,
     trim: bool = False,
     first_case: int = 0,
+    memory_limit_bytes: int | None = None,
 ) -> Summary:
-    """Run ``cases`` mutants of the reader's seeds; every case is recorded."""
+    """Run ``cases`` mutants of the reader's seeds; every case is recorded.
+
+    ``memory_limit_bytes``: each case's address space may grow by this much (None: no cap).
+    """
     reader = READERS[reader_name]
     summary = Summary(reader_name)
     memory_disk = Path("/dev/shm")  # the case files need no disk
@@ -469,8 +502,7 @@ def fuzz(
     ) as tmp:
         work = Path(tmp)
         corpus = seeds(reader, data_dir, work, trim=trim)
-        if trace_memory:
-            tracemalloc.start()
+        measure_memory = measure_memory and PEAK_RSS_RESETTABLE
         logging.disable(logging.WARNING)  # the readers log quirks (frame counts) for every case
         try:
             for case in range(first_case, first_case + cases):
@@ -480,13 +512,15 @@ def fuzz(
                 path = work / f"case{Path(name).suffix}"
                 path.write_bytes(data)
                 kind, error, seconds, peak = run_case(
-                    reader, path, time_limit_s=time_limit_s, trace_memory=trace_memory
+                    reader,
+                    path,
+                    time_limit_s=time_limit_s,
+                    measure_memory=measure_memory,
+                    memory_limit_bytes=memory_limit_bytes,
                 )
                 summary.outcomes.append(Outcome(case, name, applied, kind, error, seconds, peak))
         finally:
             logging.disable(logging.NOTSET)
-            if trace_memory:
-                tracemalloc.stop()
     return summary
 
 
@@ -541,7 +575,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA, help="the shared data folder")
     parser.add_argument("--time-limit", type=float, default=TIME_LIMIT_S, help="per case [s]")
     parser.add_argument("--memory-limit-mib", type=float, default=MEMORY_LIMIT_BYTES / 2**20)
-    parser.add_argument("--no-trace-memory", action="store_true", help="faster; no memory column")
+    parser.add_argument("--no-memory", action="store_true", help="no memory column")
     parser.add_argument(
         "--trim", action="store_true", help=f"seeds cut to {TRIM_FRAMES} frames (the test's corpus)"
     )
@@ -561,25 +595,25 @@ def main(argv: list[str] | None = None) -> int:
         path = Path(f"fuzz_{reader_name}_{case}{Path(name).suffix}")
         path.write_bytes(data)
         print(f"{path}: {len(data)} bytes from {name} by {'+'.join(applied)}")
-        print(run_case(READERS[reader_name], path, time_limit_s=args.time_limit, trace_memory=False))
+        print(run_case(READERS[reader_name], path, time_limit_s=args.time_limit, measure_memory=False))
         return 0
     summaries = []
-    with memory_cap(int(args.memory_limit_mib * 2**20)):
-        for name in args.readers:
-            start = time.perf_counter()
-            summaries.append(
-                fuzz(
-                    name,
-                    args.cases,
-                    seed=args.seed,
-                    data_dir=args.data,
-                    time_limit_s=args.time_limit,
-                    trace_memory=not args.no_trace_memory,
-                    trim=args.trim,
-                )
+    for name in args.readers:
+        start = time.perf_counter()
+        summaries.append(
+            fuzz(
+                name,
+                args.cases,
+                seed=args.seed,
+                data_dir=args.data,
+                time_limit_s=args.time_limit,
+                measure_memory=not args.no_memory,
+                trim=args.trim,
+                memory_limit_bytes=int(args.memory_limit_mib * 2**20),
             )
-            elapsed = time.perf_counter() - start
-            print(f"{name}: {args.cases} cases in {elapsed:.0f} s", file=sys.stderr, flush=True)
+        )
+        elapsed = time.perf_counter() - start
+        print(f"{name}: {args.cases} cases in {elapsed:.0f} s", file=sys.stderr, flush=True)
     print(f"seed {args.seed}, time limit {args.time_limit:g} s, memory limit {args.memory_limit_mib:g} MiB")
     print(table(summaries))
     return 1 if any(s.count("other") for s in summaries) else 0

@@ -45,7 +45,7 @@ def test_every_mutant_is_read_or_refused_with_the_projects_error(shared_data, re
         seed=SEED,
         data_dir=shared_data,
         time_limit_s=CASE_TIME_LIMIT_S,
-        trace_memory=False,
+        measure_memory=False,
         trim=True,
     )
     assert not summary.others(), fuzz.table([summary])
