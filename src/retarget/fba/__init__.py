@@ -3,13 +3,14 @@
 ``BAPS[id - 1]`` / ``FAPS[id - 1]`` describe the 296 BAPs and 68 FAPs; :func:`read_fba` reads
 either file kind into an :class:`FbaAnimation` (values indexed by id - 1, rotations in 1e-5 rad,
 VREng's degree-scaled files converted), :func:`write_bap` / :func:`write_fap` write the standard
-text format, and :func:`describe` reports on a file for ``retarget inspect``.
+text format (:class:`BapWriter` / :class:`FapWriter` frame by frame), and :func:`describe` reports
+on a file for ``retarget inspect``.
 """
 
 from __future__ import annotations
 
-from retarget.fba.bap_io import read_bap, write_bap
-from retarget.fba.fap_io import read_fap, write_fap
+from retarget.fba.bap_io import BapWriter, read_bap, write_bap
+from retarget.fba.fap_io import FapWriter, read_fap, write_fap
 from retarget.fba.fapu import AU_RAD, FAPU_DIVISOR, Fapu
 from retarget.fba.inspect import describe
 from retarget.fba.io import (
@@ -57,7 +58,9 @@ __all__ = [
     "VISEMES",
     "VRENG_DEGREE_SCALE",
     "BapSpec",
+    "BapWriter",
     "FapSpec",
+    "FapWriter",
     "Fapu",
     "FbaAnimation",
     "bap_by_id",

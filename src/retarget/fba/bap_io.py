@@ -19,13 +19,16 @@ the caller passes ``source_unit=BAP_UNIT_VRENG_DEGREES``.
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
+import math
 from pathlib import Path
+from types import TracebackType
 
 import numpy as np
+import numpy.typing as npt
 
 from retarget.exceptions import FbaError, FbaFormatError
 from retarget.fba import _text
+from retarget.fba.frames_file import FramesFile
 from retarget.fba.io import (
     BAP_UNIT_STANDARD,
     BAP_UNIT_VRENG_DEGREES,
@@ -176,6 +179,103 @@ def read_bap(path: str | Path, *, source_unit: str | None = None) -> FbaAnimatio
     return parse_bap(_text.load(path), source_unit=source_unit)
 
 
+class BapWriter:
+    """Writes a standard ``.bap`` text file frame by frame (see :func:`write_bap` for the format).
+
+    Frames are written as they come; :meth:`close` writes the header with the frame count and
+    makes the file appear under its name (:class:`~retarget.fba.frames_file.FramesFile`), so an
+    interrupted session keeps every frame written, and a file under the name is always complete.
+    As a context manager, a clean exit closes and an exception discards.
+
+    Args:
+        path: the file to write (replaced if it exists); its folder must exist.
+        name: the header's sequence name.
+        fps: frame rate [frames/s].
+        version: ``"3.2"`` (296 flags) or ``"3.1"`` (186 flags; BAPs 187-296 must be unmasked).
+
+    Raises:
+        FbaError: unknown version or a frame rate that is not positive.
+        OSError: the folder is not writable.
+    """
+
+    def __init__(self, path: str | Path, *, name: str, fps: float, version: str = "3.2") -> None:
+        if version not in WRITE_VERSIONS:
+            raise FbaError(f"BAP version must be one of {sorted(WRITE_VERSIONS)}, got {version!r}")
+        if not (math.isfinite(fps) and fps > 0):
+            raise FbaError(f"a BAP file needs a positive frame rate [frames/s], got {fps!r}")
+        self.version = version
+        self.name = name
+        self.fps = float(fps)
+        self._n_flags = WRITE_VERSIONS[version]
+        self._file = FramesFile(path)
+        self._mask_key = b""
+        self._mask_line = ""
+
+    @property
+    def path(self) -> Path:
+        """The file written."""
+        return self._file.path
+
+    @property
+    def frames(self) -> int:
+        """Frames written so far."""
+        return self._file.frames
+
+    def write(self, values: npt.ArrayLike, mask: npt.ArrayLike, *, number: int | None = None) -> None:
+        """Append one frame.
+
+        Args:
+            values: (296,) BAP values [1e-5 rad, translation units]; only masked ones are written.
+            mask: (296,) True where the BAP is transmitted.
+            number: the frame number written (default: the count of frames before it).
+
+        Raises:
+            FbaError: wrong shapes, or an extension BAP masked in a version 3.1 file.
+        """
+        row_values = np.asarray(values)
+        row_mask = np.asarray(mask, dtype=bool)
+        if row_values.shape != (NUM_BAPS,) or row_mask.shape != (NUM_BAPS,):
+            raise FbaError(
+                f"a BAP frame has {NUM_BAPS} values and mask flags, got {row_values.shape}, {row_mask.shape}"
+            )
+        key = row_mask.tobytes()
+        if key != self._mask_key:  # masks rarely change: format the line once
+            n_flags = self._n_flags
+            if row_mask[n_flags:].any():
+                ids = (np.flatnonzero(row_mask[n_flags:]) + n_flags + 1).tolist()
+                raise FbaError(
+                    f"BAP version {self.version} holds BAPs 1-{n_flags}, but BAPs {ids[:10]} are "
+                    "masked; write version 3.2"
+                )
+            self._mask_key = key
+            self._mask_line = " ".join("1" if flag else "0" for flag in row_mask[:n_flags])
+        number = self.frames if number is None else number
+        value_line = " ".join([str(int(number)), *(str(int(v)) for v in row_values[row_mask])])
+        self._file.write_frame(self._mask_line, value_line)
+
+    def close(self) -> Path:
+        """Write the header and make the file appear under its name; returns the path."""
+        return self._file.commit(_text.header_text(self.version, self.name, self.fps, self.frames))
+
+    def discard(self) -> None:
+        """Drop the frames written: no file appears (idempotent)."""
+        self._file.discard()
+
+    def __enter__(self) -> BapWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is None and self._file.open:
+            self.close()
+        else:
+            self.discard()
+
+
 def write_bap(anim: FbaAnimation, path: str | Path, *, version: str = "3.2") -> Path:
     """Write a BAP animation as a standard ``.bap`` text file.
 
@@ -204,13 +304,7 @@ def write_bap(anim: FbaAnimation, path: str | Path, *, version: str = "3.2") -> 
             f"BAP version {version} holds BAPs 1-{n_flags}, but BAPs "
             f"{extension_used.tolist()[:10]} are masked; write version 3.2"
         )
-
-    frame_numbers = np.asarray(anim.frame_numbers)
-
-    def lines() -> Iterator[str]:
-        yield _text.header_text(version, anim.name, anim.fps, anim.n_frames)
-        for number, row_mask, row_values in zip(frame_numbers, anim.mask, anim.values, strict=True):
-            yield " ".join("1" if flag else "0" for flag in row_mask[:n_flags])
-            yield " ".join([str(int(number)), *(str(int(v)) for v in row_values[row_mask])])
-
-    return _text.write_atomic(path, lines())
+    with BapWriter(path, name=anim.name, fps=anim.fps, version=version) as writer:
+        for number, row_mask, row_values in zip(anim.frame_numbers, anim.mask, anim.values, strict=True):  # type: ignore[arg-type]
+            writer.write(row_values, row_mask, number=int(number))
+    return writer.path

@@ -15,13 +15,16 @@ masked FAP 3-68. Quirks read:
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterator
+import math
 from pathlib import Path
+from types import TracebackType
 
 import numpy as np
+import numpy.typing as npt
 
 from retarget.exceptions import FbaError, FbaFormatError
 from retarget.fba import _text
+from retarget.fba.frames_file import FramesFile
 from retarget.fba.io import FAP_UNIT, FbaAnimation
 from retarget.fba.tables import NUM_FAPS
 
@@ -128,6 +131,114 @@ def read_fap(path: str | Path) -> FbaAnimation:
     return parse_fap(_text.load(path))
 
 
+class FapWriter:
+    """Writes a standard version 2.1 ``.fap`` text file (68 flags) frame by frame.
+
+    See :func:`write_fap` for the format, and :class:`~retarget.fba.bap_io.BapWriter` for the way
+    frames are written as they come and the file appears, complete, on :meth:`close`. As a context
+    manager, a clean exit closes and an exception discards.
+
+    Args:
+        path: the file to write (replaced if it exists); its folder must exist.
+        name: the header's sequence name.
+        fps: frame rate [frames/s].
+
+    Raises:
+        FbaError: a frame rate that is not positive.
+        OSError: the folder is not writable.
+    """
+
+    def __init__(self, path: str | Path, *, name: str, fps: float) -> None:
+        if not (math.isfinite(fps) and fps > 0):
+            raise FbaError(f"a FAP file needs a positive frame rate [frames/s], got {fps!r}")
+        self.name = name
+        self.fps = float(fps)
+        self._file = FramesFile(path)
+        self._mask_key = b""
+        self._mask_line = ""
+
+    @property
+    def path(self) -> Path:
+        """The file written."""
+        return self._file.path
+
+    @property
+    def frames(self) -> int:
+        """Frames written so far."""
+        return self._file.frames
+
+    def write(
+        self,
+        values: npt.ArrayLike,
+        mask: npt.ArrayLike,
+        *,
+        viseme: npt.ArrayLike | None = None,
+        expression: npt.ArrayLike | None = None,
+        number: int | None = None,
+    ) -> None:
+        """Append one frame.
+
+        Args:
+            values: (68,) FAP values [FAPU, AU]; columns 0 and 1 are not written (FAP 1 and 2 are
+                ``viseme`` and ``expression``).
+            mask: (68,) True where the FAP is transmitted.
+            viseme: (4,) FAP 1 values, written when FAP 1 is masked (default zeros).
+            expression: (6,) FAP 2 values, written when FAP 2 is masked (default zeros).
+            number: the frame number written (default: the count of frames before it).
+
+        Raises:
+            FbaError: wrong shapes.
+        """
+        row_values = np.asarray(values)
+        row_mask = np.asarray(mask, dtype=bool)
+        visemes = np.zeros(VISEME_WIDTH, np.int64) if viseme is None else np.asarray(viseme)
+        expressions = np.zeros(EXPRESSION_WIDTH, np.int64) if expression is None else np.asarray(expression)
+        if (
+            row_values.shape != (NUM_FAPS,)
+            or row_mask.shape != (NUM_FAPS,)
+            or visemes.shape != (VISEME_WIDTH,)
+            or expressions.shape != (EXPRESSION_WIDTH,)
+        ):
+            raise FbaError(
+                f"a FAP frame has {NUM_FAPS} values and mask flags, {VISEME_WIDTH} viseme and "
+                f"{EXPRESSION_WIDTH} expression values; got {row_values.shape}, {row_mask.shape}, "
+                f"{visemes.shape}, {expressions.shape}"
+            )
+        key = row_mask.tobytes()
+        if key != self._mask_key:  # masks rarely change: format the line once
+            self._mask_key = key
+            self._mask_line = " ".join("1" if flag else "0" for flag in row_mask)
+        tokens = [str(int(self.frames if number is None else number))]
+        if row_mask[0]:
+            tokens += [str(int(v)) for v in visemes]
+        if row_mask[1]:
+            tokens += [str(int(v)) for v in expressions]
+        tokens += [str(int(v)) for v in row_values[2:][row_mask[2:]]]
+        self._file.write_frame(self._mask_line, " ".join(tokens))
+
+    def close(self) -> Path:
+        """Write the header and make the file appear under its name; returns the path."""
+        return self._file.commit(_text.header_text(WRITE_VERSION, self.name, self.fps, self.frames))
+
+    def discard(self) -> None:
+        """Drop the frames written: no file appears (idempotent)."""
+        self._file.discard()
+
+    def __enter__(self) -> FapWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is None and self._file.open:
+            self.close()
+        else:
+            self.discard()
+
+
 def write_fap(anim: FbaAnimation, path: str | Path) -> Path:
     """Write a FAP animation as a standard version 2.1 ``.fap`` file (68 flags).
 
@@ -146,20 +257,9 @@ def write_fap(anim: FbaAnimation, path: str | Path) -> Path:
     viseme, expression = anim.viseme, anim.expression
     if viseme is None or expression is None:  # FbaAnimation fills both for every FAP animation
         raise FbaError("FAP animation without viseme/expression arrays")
-
-    frame_numbers = np.asarray(anim.frame_numbers)
-
-    def lines() -> Iterator[str]:
-        yield _text.header_text(WRITE_VERSION, anim.name, anim.fps, anim.n_frames)
-        for k in range(anim.n_frames):
-            row_mask = anim.mask[k]
-            yield " ".join("1" if flag else "0" for flag in row_mask)
-            tokens = [str(int(frame_numbers[k]))]
-            if row_mask[0]:
-                tokens += [str(int(v)) for v in viseme[k]]
-            if row_mask[1]:
-                tokens += [str(int(v)) for v in expression[k]]
-            tokens += [str(int(v)) for v in anim.values[k, 2:][row_mask[2:]]]
-            yield " ".join(tokens)
-
-    return _text.write_atomic(path, lines())
+    with FapWriter(path, name=anim.name, fps=anim.fps) as writer:
+        for k, number in enumerate(anim.frame_numbers):  # type: ignore[arg-type]
+            writer.write(
+                anim.values[k], anim.mask[k], viseme=viseme[k], expression=expression[k], number=int(number)
+            )
+    return writer.path
