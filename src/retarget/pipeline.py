@@ -13,7 +13,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections import defaultdict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -24,6 +23,7 @@ from retarget.config import RunConfig
 from retarget.filters import GateDecision, OneEuroFilter, OutlierGate
 from retarget.ik import HandIK, HandStatus, IKResult
 from retarget.mapping import OperatorMapping
+from retarget.stats import Reservoir
 
 logger = logging.getLogger(__name__)
 
@@ -56,20 +56,23 @@ class PoseFrame:
 
 @dataclass
 class StageTimer:
-    """Accumulates per-stage wall time [ms] per frame."""
+    """Per-stage wall time [ms] per frame, in bounded memory (:class:`retarget.stats.Reservoir`)."""
 
-    samples: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    samples: dict[str, Reservoir] = field(default_factory=dict)
 
     def add(self, stage: str, seconds: float) -> None:
         """Record one frame's time of a stage."""
-        self.samples[stage].append(seconds * 1e3)
+        reservoir = self.samples.get(stage)
+        if reservoir is None:
+            reservoir = self.samples[stage] = Reservoir()
+        reservoir.add(seconds * 1e3)
 
     def summary(self) -> dict[str, dict[str, float]]:
-        """Median and p90 [ms] per stage."""
+        """Median and p90 [ms] per stage (exact up to 4096 frames, then from a uniform sample)."""
         return {
-            stage: {"median_ms": float(np.median(v)), "p90_ms": float(np.percentile(v, 90))}
-            for stage, v in self.samples.items()
-            if v
+            stage: {"median_ms": r.percentile(50), "p90_ms": r.percentile(90)}
+            for stage, r in self.samples.items()
+            if r.count
         }
 
 
