@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import logging
 import os
+import secrets
 import subprocess
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -156,13 +158,20 @@ class AvatarRenderer:
 class Mp4Writer:
     """Writes RGB frames to an H.264 MP4 (yuv420p, faststart) with imageio-ffmpeg's ffmpeg.
 
-    Browsers play the result. The file is written under a temporary name and renamed on a clean
-    close, so a partly written video never looks complete.
+    Browsers play the result. The file is written under a temporary name beside ``path`` and
+    renamed on a clean close, so a partly written video never looks complete. ffmpeg runs in a
+    session of its own (a Ctrl-C at the terminal reaches this process, which then finishes the
+    video, not ffmpeg), and its messages go to an unnamed temporary file: a chatty ffmpeg never
+    blocks on a full pipe.
 
     Args:
-        path: output ``.mp4`` path.
+        path: output ``.mp4`` path (its folder is created).
         fps: frame rate [Hz].
         size: (width, height) [px]; both must be even for yuv420p.
+
+    Raises:
+        RenderError: a path that does not end in ``.mp4`` or is a folder, a folder that cannot be
+            written, an odd size or a frame rate that is not positive, or no ffmpeg.
     """
 
     def __init__(self, path: str | Path, *, fps: float, size: tuple[int, int]) -> None:
@@ -171,12 +180,13 @@ class Mp4Writer:
         width, height = size
         if width % 2 or height % 2:
             raise RenderError(f"H.264 (yuv420p) needs an even frame size; got {width}x{height}")
-        if fps <= 0:
+        if not fps > 0:
             raise RenderError(f"fps must be positive; got {fps}")
         self.path = Path(path)
-        self._tmp = self.path.with_name(f".{self.path.stem}.partial.mp4")
+        check_video_path(self.path)
         self.size = (width, height)
         self.frames = 0
+        self._tmp = self._create_temporary()
         cmd = [
             imageio_ffmpeg.get_ffmpeg_exe(),
             "-y", "-loglevel", "error",
@@ -187,11 +197,37 @@ class Mp4Writer:
             "-movflags", "+faststart",
             str(self._tmp),
         ]  # fmt: skip
+        self._log = tempfile.TemporaryFile()  # noqa: SIM115 - closed in close()
+        try:
+            self._proc = subprocess.Popen(
+                cmd,
+                stdin=subprocess.PIPE,
+                stdout=subprocess.DEVNULL,
+                stderr=self._log,
+                start_new_session=True,
+            )
+        except OSError as err:
+            self._log.close()
+            self._tmp.unlink(missing_ok=True)
+            raise RenderError(f"cannot start ffmpeg to write {self.path}: {err}") from err
+        self._closed = False
+
+    def _create_temporary(self) -> Path:
+        """The temporary file ffmpeg writes, made here: an unwritable folder fails now, not at the end.
+
+        Mode 0666 less the umask, as ffmpeg would make it.
+        """
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+            while True:
+                tmp = self.path.with_name(f".{self.path.stem}.{secrets.token_hex(4)}.partial.mp4")
+                try:
+                    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+                    return tmp
+                except FileExistsError:
+                    continue
         except OSError as err:
-            raise RenderError(f"cannot start ffmpeg to write {self.path}: {err}") from err
+            raise RenderError(f"cannot write the video {self.path}: {err.strerror or err}") from err
 
     def write(self, frame_rgb: npt.NDArray[np.uint8]) -> None:
         """Append one (height, width, 3) uint8 RGB frame."""
@@ -200,29 +236,53 @@ class Mp4Writer:
             raise RenderError(
                 f"frame must be ({height}, {width}, 3) uint8; got {frame_rgb.shape} {frame_rgb.dtype}"
             )
+        if self._closed:
+            raise RenderError(f"{self.path}: frame written after the video was closed")
         try:
             assert self._proc.stdin is not None
             self._proc.stdin.write(np.ascontiguousarray(frame_rgb).data)  # no copy to bytes
         except BrokenPipeError as err:
-            raise RenderError(f"ffmpeg stopped while writing {self.path}: {self._stderr()}") from err
+            self._proc.wait()
+            raise RenderError(f"ffmpeg stopped while writing {self.path}: {self._messages()}") from err
         self.frames += 1
 
-    def _stderr(self) -> str:
-        return self._proc.stderr.read().decode(errors="replace").strip() if self._proc.stderr else ""
+    def _messages(self) -> str:
+        """What ffmpeg said (its last lines), for an error message."""
+        self._log.seek(0)
+        lines = self._log.read().decode(errors="replace").strip().splitlines()
+        return " / ".join(lines[-3:]) or f"exit status {self._proc.returncode}"
 
     def close(self, *, keep: bool = True) -> Path:
-        """Finish the file; with ``keep=False`` (an error happened) the partial file is removed."""
-        if self._proc.stdin is not None and not self._proc.stdin.closed:
-            self._proc.stdin.close()
-        rc = self._proc.wait()
-        if not keep or rc != 0 or self.frames == 0:
-            self._tmp.unlink(missing_ok=True)
-            if keep and rc != 0:
-                raise RenderError(f"ffmpeg failed writing {self.path}: {self._stderr()}")
-            if keep and self.frames == 0:
-                raise RenderError(f"no frames were written to {self.path}")
+        """Finish the file; with ``keep=False`` (an error happened) the partial file is removed.
+
+        Idempotent. With ``keep=True`` and no frame written, no file is made and this raises.
+
+        Raises:
+            RenderError: ffmpeg failed, or no frame was written (``keep=True``).
+        """
+        if self._closed:
             return self.path
-        os.replace(self._tmp, self.path)
+        self._closed = True
+        try:
+            if self._proc.stdin is not None and not self._proc.stdin.closed:
+                try:
+                    self._proc.stdin.close()
+                except BrokenPipeError:
+                    pass  # ffmpeg is gone: its exit status says why
+            rc = self._proc.wait()
+            if not keep or rc != 0 or self.frames == 0:
+                self._tmp.unlink(missing_ok=True)
+                if keep and rc != 0:
+                    raise RenderError(f"ffmpeg failed writing {self.path}: {self._messages()}")
+                if keep and self.frames == 0:
+                    raise RenderError(f"no frames were written to {self.path}")
+                return self.path
+            os.replace(self._tmp, self.path)
+        except BaseException:
+            self._tmp.unlink(missing_ok=True)
+            raise
+        finally:
+            self._log.close()
         return self.path
 
     def __enter__(self) -> Mp4Writer:
@@ -235,6 +295,20 @@ class Mp4Writer:
         tb: TracebackType | None,
     ) -> None:
         self.close(keep=exc_type is None)
+
+
+def check_video_path(path: str | Path) -> Path:
+    """Refuse a video path that would not give an MP4 under its name: not ``.mp4``, or a folder.
+
+    Raises:
+        RenderError: naming the path and what is expected.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".mp4":
+        raise RenderError(f"the video is written as H.264 MP4: give a path ending in .mp4, not {str(path)!r}")
+    if path.is_dir():
+        raise RenderError(f"{path} is a folder; expected the path of the .mp4 file to write")
+    return path
 
 
 def transcode_h264(
