@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import functools
 import logging
+from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -180,13 +182,70 @@ def fba_map(avatar: Avatar) -> FbaMap:
     return FbaMap(avatar)
 
 
+class FbaPoser:
+    """Avatar poses from FBA frames, one frame at a time (a stream, or a file frame by frame).
+
+    A parameter not sent keeps its value, as an MPEG-4 decoder does; the first frame starts from
+    the rest pose. Each pose shown is clipped to the joint limits, and the clipped values counted.
+
+    Args:
+        avatar: the avatar.
+    """
+
+    def __init__(self, avatar: Avatar) -> None:
+        self.avatar = avatar
+        self._map = fba_map(avatar)
+        self._q = avatar.rest_qpos
+        self._clipped = np.zeros(avatar.model.nq, dtype=np.int64)
+        self.frames = 0
+        self._neck_bap_index = np.array(
+            [
+                i - 1
+                for j in avatar.joints
+                if j.bap is not None and j.name.startswith(("vc4_", "skullbase_"))
+                for i in (j.bap, *j.bap_sum)
+            ],
+            dtype=np.intp,
+        )
+
+    def pose(
+        self,
+        *,
+        bap_values: npt.ArrayLike | None = None,
+        bap_mask: npt.ArrayLike | None = None,
+        fap_values: npt.ArrayLike | None = None,
+        fap_mask: npt.ArrayLike | None = None,
+    ) -> npt.NDArray[np.float64]:
+        """The pose after one more frame (BAPs and/or FAPs with their masks) [rad, m]; a new array.
+
+        The head FAPs 48-50 move the neck unless the frame's BAPs animate it.
+        """
+        neck_from_baps = False
+        if bap_values is not None and bap_mask is not None:
+            self._map.apply_baps(bap_values, bap_mask, self._q)
+            neck_from_baps = bool(np.asarray(bap_mask, dtype=bool)[self._neck_bap_index].any())
+        if fap_values is not None and fap_mask is not None:
+            self._map.apply_faps(fap_values, fap_mask, self._q, neck_from_baps=neck_from_baps)
+        shown = self._q.copy()
+        self._clipped += self._map.clip(shown)
+        self.frames += 1
+        return shown
+
+    def report(self) -> ClipReport:
+        """The joint values clipped to the avatar's limits so far."""
+        return ClipReport(
+            clipped={self.avatar.joints[i].name: int(c) for i, c in enumerate(self._clipped) if c},
+            frames=self.frames,
+        )
+
+
 def animation_to_poses(
     avatar: Avatar,
     *,
     bap: FbaAnimation | None = None,
     fap: FbaAnimation | None = None,
 ) -> tuple[npt.NDArray[np.float64], ClipReport]:
-    """Turn a BAP and/or FAP animation into avatar poses.
+    """Turn a BAP and/or FAP animation into avatar poses (:class:`FbaPoser` over every frame).
 
     Each frame starts from the previous one (a parameter not sent keeps its value, as an MPEG-4
     decoder does), the first from the rest pose. With both files, the longer sets the frame count
@@ -195,44 +254,47 @@ def animation_to_poses(
     Returns:
         (n_frames, nq) poses [rad, m] and a report of the values clipped to joint limits.
     """
+    check_animations(bap, fap)
+    n = max(a.values.shape[0] for a in (bap, fap) if a is not None)
+    poses = np.empty((n, avatar.model.nq))
+    poser = FbaPoser(avatar)
+    for k, frame in enumerate(animation_frames(bap, fap)):
+        poses[k] = poser.pose(**frame)
+    report = poser.report()
+    if report.total:
+        logger.info("clipped %d joint values to the avatar's limits: %s", report.total, report.clipped)
+    return poses, report
+
+
+def check_animations(bap: FbaAnimation | None, fap: FbaAnimation | None) -> None:
+    """Refuse no animation, or a BAP animation given as the FAP one (or the reverse).
+
+    Raises:
+        FbaError: what was given and expected.
+    """
     if bap is None and fap is None:
         raise FbaError("animation_to_poses needs a BAP or a FAP animation")
     for anim, kind in ((bap, "bap"), (fap, "fap")):
         if anim is not None and anim.kind != kind:
             raise FbaError(f"expected a {kind.upper()} animation, got a {anim.kind.upper()} one")
-    fmap = fba_map(avatar)
+
+
+def animation_frames(bap: FbaAnimation | None, fap: FbaAnimation | None) -> Iterator[dict[str, Any]]:
+    """The frames of a BAP and/or FAP animation as :meth:`FbaPoser.pose` keywords.
+
+    With both, the longer sets the frame count and the shorter holds its last frame.
+    """
+    check_animations(bap, fap)
     n = max(a.values.shape[0] for a in (bap, fap) if a is not None)
-    poses = np.empty((n, avatar.model.nq))
-    q = avatar.rest_qpos
-    clipped = np.zeros(avatar.model.nq, dtype=np.int64)
-    neck_bap_index = np.array(
-        [
-            i - 1
-            for j in avatar.joints
-            if j.bap is not None and j.name.startswith(("vc4_", "skullbase_"))
-            for i in (j.bap, *j.bap_sum)
-        ],
-        dtype=np.intp,
-    )
     for k in range(n):
-        neck_from_baps = False
+        frame: dict[str, Any] = {}
         if bap is not None:
             kb = min(k, bap.values.shape[0] - 1)
-            fmap.apply_baps(bap.values[kb], bap.mask[kb], q)
-            neck_from_baps = bool(bap.mask[kb][neck_bap_index].any())
+            frame.update(bap_values=bap.values[kb], bap_mask=bap.mask[kb])
         if fap is not None:
             kf = min(k, fap.values.shape[0] - 1)
-            fmap.apply_faps(fap.values[kf], fap.mask[kf], q, neck_from_baps=neck_from_baps)
-        shown = q.copy()
-        clipped += fmap.clip(shown)
-        poses[k] = shown
-    report = ClipReport(
-        clipped={avatar.joints[i].name: int(c) for i, c in enumerate(clipped) if c},
-        frames=n,
-    )
-    if report.total:
-        logger.info("clipped %d joint values to the avatar's limits: %s", report.total, report.clipped)
-    return poses, report
+            frame.update(fap_values=fap.values[kf], fap_mask=fap.mask[kf])
+        yield frame
 
 
 def poses_to_animations(
