@@ -427,9 +427,9 @@ def soup_runs(tmp_path_factory, shared_data):
     clip = shared_data / "video/SOUP.mp4"
     off = RunConfig(physics=dataclasses.replace(PhysicsConfig(), enabled=False))
     return {
-        "first": run(clip, folder / "first", render=False),
-        "again": run(clip, folder / "again", render=False),
-        "kinematic": run(clip, folder / "kinematic", config=off, render=False),
+        "first": run(clip, folder / "first", render=False, keep_frames=True),
+        "again": run(clip, folder / "again", render=False, keep_frames=True),
+        "kinematic": run(clip, folder / "kinematic", config=off, render=False, keep_frames=True),
     }
 
 

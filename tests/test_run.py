@@ -38,7 +38,8 @@ def avatar():
 def synthetic_run(tmp_path_factory, avatar):
     folder = tmp_path_factory.mktemp("synthetic_run")
     clip = render_synthetic_operator(folder / "input", avatar=avatar)
-    result = run(clip.video, folder / "out", config=RunConfig(camera=synthetic_camera_config(avatar)))
+    config = RunConfig(camera=synthetic_camera_config(avatar))
+    result = run(clip.video, folder / "out", config=config, keep_frames=True)
     with open(clip.ground_truth, newline="") as f:
         truth = list(csv.DictReader(f))
     return clip, result, truth
@@ -152,7 +153,7 @@ def test_synthetic_hand_at_the_face_is_at_the_face(synthetic_run, avatar):
 def test_real_signer_hands_at_the_face_do_not_jump(tmp_path, shared_data):
     """SOUP.mp4: a signer's hand in front of the face; its targets at the face's depth must stay
     outside the avatar's head, or the arm jumps from one IK solution to another."""
-    result = run(shared_data / "video/SOUP.mp4", tmp_path, render=False)
+    result = run(shared_data / "video/SOUP.mp4", tmp_path, render=False, keep_frames=True)
     assert sum(f.targets["right"] is not None for f in result.pose_frames) > 20
     assert np.abs(np.diff(result.poses, axis=0)).max() < 0.3  # rad a frame
 
@@ -170,7 +171,8 @@ def _frontal_config(tmp_path):
 @pytest.fixture(scope="module")
 def comprendpas_run(tmp_path_factory, shared_data, avatar):
     folder = tmp_path_factory.mktemp("comprendpas")
-    result = run(shared_data / "video/comprendpas.mpg", folder, config=_frontal_config(folder), render=False)
+    config = _frontal_config(folder)
+    result = run(shared_data / "video/comprendpas.mpg", folder, config=config, render=False, keep_frames=True)
     reference = read_bap(shared_data / "video/comprendpas.bap")
     return result, reference
 
@@ -294,7 +296,8 @@ def test_behaviour_layers_show_in_the_written_animation(tmp_path, shared_data, a
         expression=parse_expression("joy:0.8"),
         audio=shared_data / "fba/xface/sample.wav",  # aligned by the run at the clip's 29.97 fps
     )
-    result = run(shared_data / "video/head_nodding.mp4", tmp_path, render=False, behaviour_layers=layers)
+    clip = shared_data / "video/head_nodding.mp4"
+    result = run(clip, tmp_path, render=False, behaviour_layers=layers, keep_frames=True)
     fap = read_fap(tmp_path / "animation.fap")
     jaw = fap.values[:, 2].astype(float)
     n = min(len(jaw), len(speech.faps))
@@ -310,15 +313,15 @@ def test_behaviour_layers_show_in_the_written_animation(tmp_path, shared_data, a
 def test_side_by_side_frame_is_the_resized_input_beside_the_panel_and_reuses_its_buffer():
     import cv2
 
-    from retarget.run import _side_by_side
+    from retarget.run_outputs import side_by_side
 
     rng = np.random.default_rng(0)
     overlay = rng.integers(0, 256, (360, 640, 3), dtype=np.uint8)  # BGR, 16:9
     panel = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)  # RGB
-    out = _side_by_side(overlay, panel)
+    out = side_by_side(overlay, panel)
     left = cv2.resize(overlay, (852, 480), interpolation=cv2.INTER_LINEAR)[..., ::-1]  # 853.3 -> 852, even
     np.testing.assert_array_equal(out, np.hstack([left, panel]))
-    again = _side_by_side(overlay[::-1].copy(), panel, out)
+    again = side_by_side(overlay[::-1].copy(), panel, out)
     assert again is out
     np.testing.assert_array_equal(out[:, 852:], panel)
 
@@ -344,11 +347,11 @@ def test_the_side_by_side_writer_size_is_the_size_of_the_frames_it_is_given(
     width: int, height: int, panel_height: int | None, left_width: int
 ) -> None:
     """One width for the side-by-side writer and each composed frame (103x100: 282 vs 284 once)."""
-    from retarget.run import _avatar_size, _left_panel_width, _side_by_side
+    from retarget.run_outputs import avatar_size, left_panel_width, side_by_side
 
-    panel_w, panel_h = _avatar_size(height) if panel_height is None else (640, panel_height)
-    writer_w = _left_panel_width(width, height, panel_h) + panel_w  # the size run() opens the writer at
+    panel_w, panel_h = avatar_size(height) if panel_height is None else (640, panel_height)
+    writer_w = left_panel_width(width, height, panel_h) + panel_w  # the size run() opens the writer at
     assert writer_w == left_width + panel_w  # the input resized to the panel's height, rounded, even
     overlay = np.zeros((height, width, 3), np.uint8)
     panel = np.zeros((panel_h, panel_w, 3), np.uint8)
-    assert _side_by_side(overlay, panel).shape == (panel_h, writer_w, 3)
+    assert side_by_side(overlay, panel).shape == (panel_h, writer_w, 3)

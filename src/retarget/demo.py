@@ -57,12 +57,13 @@ def run_demo(
     clip = render_synthetic_operator(out / "input", avatar=avatar)
     say(f"running the pipeline on {clip.video} ({clip.frames} frames) ...")
     config = RunConfig(camera=synthetic_camera_config(avatar))
-    result = run(clip.video, out, config=config, avatar=avatar, render=render)
+    result = run(clip.video, out, config=config, avatar=avatar, render=render, keep_frames=True)
     with open(clip.ground_truth, newline="") as f:
         truth = list(csv.DictReader(f))
     hand_errors: dict[str, list[float]] = {"right": [], "left": []}
     turn_errors, nick_errors = [], []
-    for pose, qpos, row in zip(result.pose_frames, result.poses, truth, strict=False):
+    poses = result.poses if result.poses is not None else np.empty((0, avatar.model.nq))  # keep_frames
+    for pose, qpos, row in zip(result.pose_frames, poses, truth, strict=False):
         if row["present"] != "1":
             continue
         data = avatar.new_data(qpos)

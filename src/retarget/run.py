@@ -1,40 +1,41 @@
 """``retarget run``: video or camera in; BAP/FAP, BVH, tracks, videos and a summary out.
 
-Frames -> :class:`tracking.Tracker` -> :class:`retarget.pipeline.Pipeline` -> avatar poses, then
-the outputs of one run folder:
+Frames -> :class:`tracking.Tracker` -> :class:`retarget.pipeline.Pipeline` -> behaviours ->
+physics -> the outputs of one run folder, each written frame by frame as the frames come
+(:func:`retarget.frame_loop.drive`):
 
 - ``animation.bap`` / ``animation.fap``: the standard MPEG-4 text files,
-- ``animation.bvh``: the avatar's skeleton and motion,
+- ``animation.bvh``: the avatar's skeleton and motion (written at the end from spooled poses),
 - ``tracks.csv``: the tracker's per-frame output,
 - ``avatar.mp4``: the avatar alone; ``side_by_side.mp4``: the input with the paper's overlays
   (boxes, skin pixels, features) next to the avatar,
 - ``angles.png``: head turn and nick over time as FAP values (the paper's figure 6),
-- ``summary.json``: frames, source fps, per-stage milliseconds, fraction of frames with each hand
-  tracked, the calibration, the nick cue (from the camera's tilt), the physics; written last.
+- ``summary.json``: frames, source fps, per-stage milliseconds, how well the hands and the head
+  were tracked, the calibration, the nick cue (from the camera's tilt), the physics, whether the
+  run was interrupted; written last.
+
+Every file is written under a temporary name and renamed when complete. A run stopped midway
+(Ctrl-C, SIGTERM, an error) still finishes every output that has frames, and ``summary.json``
+says ``"interrupted": true``; memory stays flat however long a live run lasts (nothing is kept
+per frame: see :mod:`retarget.stats` for the timings' percentiles).
 
 With ``[physics] enabled`` (the default) the pose of every frame (IK and behaviours) is the
 reference of the simulated avatar (:class:`retarget.physics.PhysicsStage`) and every output shows
 the simulated pose; disabled, the reference is written as it is (the kinematic avatar).
-
-Every file is written under a temporary name and renamed when complete. This module is one of
-the edges allowed to use OpenCV (drawing the overlay and the plot).
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import os
 import sys
-import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
-import cv2
-import mujoco
 import numpy as np
 import numpy.typing as npt
 
@@ -49,15 +50,17 @@ from retarget.behaviours.mixer import BehaviourMixer
 from retarget.behaviours.visemes import visemes_from_audio
 from retarget.config import RunConfig
 from retarget.exceptions import RetargetError
-from retarget.export import write_bvh
-from retarget.fba import write_bap, write_fap
-from retarget.fba.conversion import poses_to_animations
+from retarget.fba.conversion import fba_map
+from retarget.frame_loop import LoopFrame, LoopOutcome, Sink, drive
 from retarget.physics import SIDES, PhysicsStage
 from retarget.pipeline import Pipeline, PoseFrame
-from retarget.render import AvatarRenderer, Mp4Writer, RenderSettings, write_png
+from retarget.render import RenderSettings
+from retarget.run_outputs import AnglesPlotSink, SideBySideSink, TracksSink, avatar_size
+from retarget.sinks import AvatarVideoSink, BvhSink, CallbackSink, FbaFileSink, PoseRecorder, output_folder
+from retarget.stats import Counter, Reservoir, Tally
 
 if TYPE_CHECKING:
-    from tracking import TrackerConfig
+    from tracking import TrackerConfig, VideoSource
 
 logger = logging.getLogger(__name__)
 
@@ -72,6 +75,8 @@ OUTPUTS = (
     "summary.json",
 )
 
+_STAGES = ("decode", "track", "behaviours", "physics")
+
 
 @dataclass
 class RunResult:
@@ -82,41 +87,25 @@ class RunResult:
         frames: frames processed.
         fps: the source's frame rate [Hz].
         poses: (n, nq) avatar poses written and rendered: live motion with the behaviour layers,
-            simulated when the physics is on.
-        pose_frames: the pipeline's per-frame output (live motion alone).
+            simulated when the physics is on; ``None`` unless ``keep_frames``.
+        pose_frames: the pipeline's per-frame output (live motion alone); empty unless
+            ``keep_frames``.
         summary: the content of ``summary.json``.
-        reference_poses: (n, nq) the kinematic poses the simulation followed (physics on), else
-            ``None`` (then ``poses`` are the kinematic poses).
+        reference_poses: (n, nq) the kinematic poses the simulation followed (physics on and
+            ``keep_frames``), else ``None`` (with the physics off ``poses`` are the kinematic poses).
     """
 
     out_dir: Path
     frames: int
     fps: float
-    poses: npt.NDArray[np.float64]
-    pose_frames: list[PoseFrame]
+    poses: npt.NDArray[np.float64] | None = None
+    pose_frames: list[PoseFrame] = field(default_factory=list)
     summary: dict = field(default_factory=dict)
     reference_poses: npt.NDArray[np.float64] | None = None
 
 
-def _check_writable(out_dir: Path) -> None:
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=out_dir, prefix=".write-test-")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as err:
-        raise RetargetError(f"cannot write to the output folder {out_dir}: {err.strerror or err}") from err
-
-
-def _avatar_size(height: int) -> tuple[int, int]:
-    """An even 4:3 render size for the avatar panel, within the 1280x720 offscreen buffer."""
-    h = min(720, max(120, height - height % 2))
-    w = min(1280, (h * 4 // 3) // 2 * 2)
-    return w, h
-
-
 def run(
-    source: str | Path | int,
+    source: str | Path | int | VideoSource,
     out_dir: str | Path,
     *,
     config: RunConfig | None = None,
@@ -129,15 +118,23 @@ def run(
     on_frame: Callable[[float, npt.NDArray[np.float64]], None] | None = None,
     progress: Callable[[int, int | None], None] | None = None,
     live_report: Callable[[str], None] | None = None,
+    keep_frames: bool = False,
 ) -> RunResult:
     """Run the whole pipeline on a video file (or an image folder, or a camera index).
 
+    The outputs are written as the frames come. If the run is stopped midway (``KeyboardInterrupt``,
+    another exception, or SIGTERM where it raises one), every output that has frames is finished
+    all the same, ``summary.json`` says ``"interrupted": true`` with the frames written, and the
+    exception goes on up.
+
     Args:
-        source: a video path, an image folder, or a camera index (live).
+        source: a video path, an image folder, a camera index (live), or an open
+            :class:`tracking.VideoSource` (read once, to its end, and closed: like a camera, no
+            first calibration pass).
         out_dir: the run folder (created).
         config: run settings (camera set-up, mapping, smoothing).
         avatar: the avatar (default: the shipped one).
-        max_frames: stop after this many frames.
+        max_frames: stop after this many frames (at least 1).
         render: write the two videos (off: animation files only, much faster).
         avatar_camera: the avatar camera for the videos.
         avatar_size: (width, height) of the avatar render [px]; default 4:3 at the input's height.
@@ -146,170 +143,237 @@ def run(
         on_frame: called with (time [s], final pose) of every frame as it is made (e.g. to send it).
         progress: called as ``progress(done, total_or_None)`` per frame.
         live_report: for live sources, called about once a second with an fps/latency line.
+        keep_frames: keep every frame's poses in the result (memory grows with the run: for
+            tests and short clips, not live runs).
 
     Raises:
-        RetargetError: the source cannot be opened or has no frames, no person was found, or the
-            output folder cannot be written. Tracking errors are re-raised as RetargetError.
+        RetargetError: the source cannot be opened or has no frames, no person was found in any
+            frame (nothing is written then), ``max_frames`` < 1, or the output folder cannot be
+            written. Tracking errors are re-raised as RetargetError.
     """
-    from tracking import Tracker, TrackingError, draw_overlay, open_source, write_tracks_csv
+    from tracking import Tracker, TrackingError, VideoSource, draw_overlay, open_source
 
-    out = Path(out_dir)
-    _check_writable(out)
+    if max_frames is not None and max_frames < 1:
+        raise RetargetError(f"max_frames must be at least 1 (or None for every frame); got {max_frames}")
     config = config or RunConfig()
     avatar = avatar or load_avatar()
-    live = isinstance(source, int)
-    try:
-        src = open_source(source)
-    except TrackingError as err:
-        raise RetargetError(str(err)) from err
-    calibration = None if isinstance(source, int) else _calibrate(source, config, avatar, max_frames)
-    observations: list = []
-    pose_frames: list[PoseFrame] = []
-    mixed_poses: list[npt.NDArray[np.float64]] = []
-    reference_poses: list[npt.NDArray[np.float64]] = []
     behaviours = behaviour_layers or BehaviourLayers(avatar)
-    stage_ms: dict[str, list[float]] = {
-        "decode": [],
-        "track": [],
-        "behaviours": [],
-        "physics": [],
-        "render": [],
-        "latency": [],
-    }
-    physics: PhysicsStage | None = None
-    tracker = Tracker(tracker_config(config))
-    pipeline: Pipeline | None = None
-    renderer = avatar_writer = side_writer = None
-    side_frame: npt.NDArray[np.uint8] | None = None
-    last_report = time.perf_counter()
-    fps = 25.0
-    try:
-        with src:
-            fps = float(src.fps)
-            behaviours.start(fps)
-            if config.physics.enabled:
-                physics = PhysicsStage(avatar, fps=fps, config=config.physics, scene=config.scene)
-            scene_model = physics.model if physics is not None else avatar.model  # the desk shows
-            data = mujoco.MjData(scene_model)
-            total = None if live else getattr(src, "frame_count_hint", None)
-            frames_iter = iter(src)
-            while max_frames is None or len(observations) < max_frames:
-                t0 = time.perf_counter()
-                try:
-                    frame = next(frames_iter)
-                except StopIteration:
-                    break
-                except TrackingError as err:
-                    raise RetargetError(str(err)) from err
-                t1 = time.perf_counter()
-                image = frame.image
-                if pipeline is None:
-                    height, width = image.shape[:2]
-                    pipeline = Pipeline((width, height), config=config, avatar=avatar)
-                    if calibration is not None:
-                        pipeline.mapping.adopt_calibration(calibration)
-                    if render:
-                        size = avatar_size or _avatar_size(height)
-                        renderer = AvatarRenderer(scene_model, RenderSettings(*size))
-                        avatar_writer = Mp4Writer(out / "avatar.mp4", fps=fps, size=size)
-                        side_w = _left_panel_width(width, height, size[1]) + size[0]
-                        side_writer = Mp4Writer(out / "side_by_side.mp4", fps=fps, size=(side_w, size[1]))
-                try:
-                    obs = tracker.process(image, frame.timestamp_s)
-                except TrackingError as err:
-                    raise RetargetError(f"frame {frame.index}: {err}") from err
-                t2 = time.perf_counter()
-                pose = pipeline.process(obs)  # times its own stages (map_filter, ik, head)
-                observations.append(obs)
-                pose_frames.append(pose)
-                t_mix = time.perf_counter()
-                mixed = behaviours.mix(pose, obs)
-                t_physics = time.perf_counter()
-                if physics is not None:
-                    reference_poses.append(mixed)
-                    mixed = physics.step(mixed, drive=behaviours.arm_drive(pose)).qpos
-                physics_s = time.perf_counter() - t_physics
-                mixed_poses.append(mixed)
-                if on_frame is not None:
-                    on_frame(pose.time_s, mixed)
-                t3 = time.perf_counter()
-                stage_ms["behaviours"].append((t3 - t_mix - physics_s) * 1e3)
-                if physics is not None:
-                    stage_ms["physics"].append(physics_s * 1e3)
-                if renderer is not None:
-                    data.qpos[:] = mixed
-                    mujoco.mj_kinematics(scene_model, data)
-                    panel = renderer.render(data, avatar_camera)
-                    avatar_writer.write(panel)  # type: ignore[union-attr]
-                    overlay = draw_overlay(image, obs, tracker.debug)
-                    side_frame = _side_by_side(overlay, panel, side_frame)
-                    side_writer.write(side_frame)  # type: ignore[union-attr]
-                t4 = time.perf_counter()
-                stage_ms["decode"].append((t1 - t0) * 1e3)
-                stage_ms["track"].append((t2 - t1) * 1e3)
-                stage_ms["render"].append((t4 - t3) * 1e3)
-                stage_ms["latency"].append((t4 - t1) * 1e3)
-                if progress is not None:
-                    progress(len(observations), total)
-                if live and live_report is not None and t4 - last_report > 1.0:
-                    recent = stage_ms["latency"][-30:]
-                    capacity = 1e3 / max(float(np.mean(recent)), 1e-3)
-                    live_report(
-                        f"{len(observations)} frames, {capacity:.1f} fps capacity, "
-                        f"latency {np.median(recent):.1f} ms"
-                    )
-                    last_report = t4
-    except BaseException:
-        for writer in (avatar_writer, side_writer):
-            if writer is not None:
-                writer.close(keep=False)
-        if renderer is not None:
-            renderer.close()
-        raise
-    finally:
-        behaviours.close()  # stops a microphone
-    if pipeline is None or not observations:
-        raise RetargetError(f"{source}: no frames could be read (empty or not a video)")
-    if not any(o.head.state.value != "lost" for o in observations):
-        for writer in (avatar_writer, side_writer):
-            if writer is not None:
-                writer.close(keep=False)
-        raise RetargetError(
-            f"{source}: no person found in {len(observations)} frames (no head and hands in skin colour)"
+    given = isinstance(source, VideoSource)
+    live = isinstance(source, int)
+    with ExitStack() as stack:
+        stack.callback(behaviours.close)  # stops a microphone
+        out = output_folder(stack, out_dir)
+        try:
+            src = source if isinstance(source, VideoSource) else open_source(source)
+        except TrackingError as err:
+            raise RetargetError(str(err)) from err
+        stack.enter_context(src)
+        calibration = None if live or given else _calibrate(source, config, avatar, max_frames)  # type: ignore[arg-type]
+        fps = float(src.fps)
+        behaviours.start(fps)
+        physics = None
+        if config.physics.enabled:
+            physics = PhysicsStage(avatar, fps=fps, config=config.physics, scene=config.scene)
+        scene_model = physics.model if physics is not None else avatar.model  # the desk shows
+        width, height = src.size
+        pipeline = Pipeline((width, height), config=config, avatar=avatar)
+        if calibration is not None:
+            pipeline.mapping.adopt_calibration(calibration)
+        tracker = Tracker(tracker_config(config))
+
+        def add(sink: Sink) -> Sink:
+            sinks.append(stack.enter_context(sink))
+            return sink
+
+        sinks: list[Sink] = []
+        if on_frame is not None:
+            add(CallbackSink(on_frame))  # first: the network sees the frame before the files
+        add(FbaFileSink(out, name="animation", fps=fps))
+        add(BvhSink(avatar, out / "animation.bvh", fps=fps))
+        add(TracksSink(out / "tracks.csv"))
+        if render:
+            size = avatar_size or _default_avatar_size(height)
+            panel = add(
+                AvatarVideoSink(
+                    scene_model,
+                    RenderSettings(*size),
+                    camera=avatar_camera,
+                    video=out / "avatar.mp4",
+                    fps=fps,
+                )
+            )
+            add(
+                SideBySideSink(
+                    out / "side_by_side.mp4",
+                    fps=fps,
+                    input_size=(width, height),
+                    avatar=panel,  # type: ignore[arg-type]
+                    overlay=lambda f: draw_overlay(f.image, f.observation, tracker.debug),  # type: ignore[arg-type]
+                )
+            )
+        add(AnglesPlotSink(out / "angles.png", fps=fps))
+        recorder = add(PoseRecorder()) if keep_frames else None
+
+        stats = _RunStats()
+        frames = _frames(src, tracker, pipeline, behaviours, physics, stats, avatar, max_frames)
+        total = None if live else getattr(src, "frame_count_hint", None)
+        summary: dict[str, Any] = {}
+
+        def report(outcome: LoopOutcome) -> None:
+            summary.update(
+                _summary(source, outcome, stats, pipeline, fps, render, tracker.config.head_motion.nick_cue)
+            )
+            summary["physics"] = physics.report() if physics is not None else {"enabled": False}
+            summary["outputs"] = [
+                name for name in OUTPUTS if name in outcome.outputs or name == "summary.json"
+            ]
+            write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+
+        def check(outcome: LoopOutcome) -> None:
+            if not outcome.frames:
+                raise RetargetError(f"{source}: no frames could be read (empty or not a video)")
+            if not stats.head_found.hits:
+                raise RetargetError(
+                    f"{source}: no person found in {outcome.frames} frames (no head and hands in skin colour)"
+                )
+
+        outcome = drive(
+            frames,
+            sinks,
+            check=check,
+            report=report,
+            progress=_progress_reporter(progress, live_report if live else None, total),
         )
-    for writer in (avatar_writer, side_writer):
-        if writer is not None:
-            writer.close()
-    if renderer is not None:
-        renderer.close()
-    poses = np.array(mixed_poses)
-    bap, fap = poses_to_animations(avatar, poses, fps=fps, name="animation")
-    write_bap(bap, out / "animation.bap", version="3.2")
-    write_fap(fap, out / "animation.fap")
-    write_bvh(avatar, poses, out / "animation.bvh", fps=fps)
-    write_tracks_csv(out / "tracks.csv", observations)
-    write_png(out / "angles.png", plot_angles(fap.values[:, 47], fap.values[:, 48], fps=fps))
-    summary = _summary(
-        source,
-        observations,
-        pose_frames,
-        pipeline,
-        stage_ms,
-        fps,
-        render,
-        tracker.config.head_motion.nick_cue,
-    )
-    summary["physics"] = physics.report() if physics is not None else {"enabled": False}
-    _write_json(out / "summary.json", summary)
     return RunResult(
         out_dir=out,
-        frames=len(observations),
+        frames=outcome.frames,
         fps=fps,
-        poses=poses,
-        pose_frames=pose_frames,
+        poses=np.array(recorder.poses) if isinstance(recorder, PoseRecorder) else None,
+        pose_frames=recorder.pose_frames if isinstance(recorder, PoseRecorder) else [],
         summary=summary,
-        reference_poses=np.array(reference_poses) if physics is not None else None,
+        reference_poses=(
+            np.array(recorder.reference_poses)
+            if isinstance(recorder, PoseRecorder) and physics is not None
+            else None
+        ),
     )
+
+
+@dataclass
+class _RunStats:
+    """What the summary reports of the frames so far, in O(1) memory."""
+
+    stage_ms: dict[str, Reservoir] = field(default_factory=lambda: {k: Reservoir() for k in _STAGES})
+    hand_known: dict[str, Counter] = field(default_factory=lambda: {s: Counter() for s in SIDES})
+    hand_tracked: dict[str, Counter] = field(default_factory=lambda: {s: Counter() for s in SIDES})
+    head_found: Counter = field(default_factory=Counter)
+    face_status: Tally = field(default_factory=Tally)
+
+    def observe(self, obs: Any) -> None:  # noqa: ANN401 - a tracking.Observation
+        for side in SIDES:
+            state = getattr(obs, f"{side}_hand").state.value
+            self.hand_known[side].add(state != "lost")
+            self.hand_tracked[side].add(state == "tracked")
+        self.head_found.add(obs.head.state.value != "lost")
+        face_status = getattr(obs, "face_status", None)  # on the tracker's newer Observation
+        if face_status is not None:
+            self.face_status.add(str(getattr(face_status, "value", face_status)))
+
+
+def _frames(
+    src: VideoSource,
+    tracker: Any,  # noqa: ANN401 - a tracking.Tracker
+    pipeline: Pipeline,
+    behaviours: BehaviourLayers,
+    physics: PhysicsStage | None,
+    stats: _RunStats,
+    avatar: Avatar,
+    max_frames: int | None,
+) -> Iterator[LoopFrame]:
+    """The frame source of a run: decode, track, map and solve, mix the behaviours, simulate."""
+    from retarget.net.frame import FbaFrame
+    from tracking import TrackingError
+
+    fmap = fba_map(avatar)
+    frames_iter = iter(src)
+    k = 0
+    while max_frames is None or k < max_frames:
+        t0 = time.perf_counter()
+        try:
+            frame = next(frames_iter)
+        except StopIteration:
+            return
+        except TrackingError as err:
+            raise RetargetError(str(err)) from err
+        t1 = time.perf_counter()
+        try:
+            obs = tracker.process(frame.image, frame.timestamp_s)
+        except TrackingError as err:
+            raise RetargetError(f"frame {frame.index}: {err}") from err
+        t2 = time.perf_counter()
+        pose = pipeline.process(obs)  # times its own stages (map_filter, ik, head)
+        t_mix = time.perf_counter()
+        mixed = behaviours.mix(pose, obs)
+        t_physics = time.perf_counter()
+        reference = None
+        if physics is not None:
+            reference = mixed
+            mixed = physics.step(mixed, drive=behaviours.arm_drive(pose)).qpos
+        t3 = time.perf_counter()
+        stats.stage_ms["decode"].add((t1 - t0) * 1e3)
+        stats.stage_ms["track"].add((t2 - t1) * 1e3)
+        stats.stage_ms["behaviours"].add((t_physics - t_mix) * 1e3)
+        if physics is not None:
+            stats.stage_ms["physics"].add((t3 - t_physics) * 1e3)
+        stats.observe(obs)
+        fba = FbaFrame(
+            bap_values=fmap.pose_to_baps(mixed),
+            bap_mask=fmap.bap_mask,
+            fap_values=fmap.pose_to_faps(mixed),
+            fap_mask=fmap.fap_mask,
+            timestamp_ms=int(round(pose.time_s * 1e3)) & 0xFFFFFFFF,
+        )
+        yield LoopFrame(
+            index=k,
+            time_s=pose.time_s,
+            qpos=mixed,
+            fba=fba,
+            observation=obs,
+            image=frame.image,
+            pose=pose,
+            reference_qpos=reference,
+            input_at_s=t1,
+        )
+        k += 1
+
+
+def _progress_reporter(
+    progress: Callable[[int, int | None], None] | None,
+    live_report: Callable[[str], None] | None,
+    total: int | None,
+) -> Callable[[LoopOutcome], None] | None:
+    if progress is None and live_report is None:
+        return None
+    last_report = time.perf_counter()
+
+    def report(outcome: LoopOutcome) -> None:
+        nonlocal last_report
+        if progress is not None:
+            progress(outcome.frames, total)
+        now = time.perf_counter()
+        if live_report is not None and now - last_report > 1.0 and outcome.recent_latency_ms:
+            recent = list(outcome.recent_latency_ms)
+            capacity = 1e3 / max(float(np.mean(recent)), 1e-3)
+            live_report(
+                f"{outcome.frames} frames, {capacity:.1f} fps capacity, latency {np.median(recent):.1f} ms"
+            )
+            last_report = now
+
+    return report
+
+
+def _default_avatar_size(height: int) -> tuple[int, int]:
+    return avatar_size(height)
 
 
 class BehaviourLayers:
@@ -441,81 +505,25 @@ def _calibrate(source: str | Path, config: RunConfig, avatar: Avatar, max_frames
     return mapping if mapping.calibrated else None
 
 
-def _left_panel_width(width: int, height: int, panel_height: int) -> int:
-    """Width [px] of a width x height input resized to ``panel_height``, rounded, then down to even.
-
-    The one formula for the side-by-side video's writer size and for each frame it is given.
-    """
-    return int(round(width * (panel_height / height))) // 2 * 2
-
-
-def _side_by_side(
-    overlay_bgr: npt.NDArray[np.uint8],
-    panel_rgb: npt.NDArray[np.uint8],
-    out: npt.NDArray[np.uint8] | None = None,
-) -> npt.NDArray[np.uint8]:
-    """The input with overlays (resized to the avatar panel's height) left, the avatar right [RGB].
-
-    ``out``: a frame of the right size to fill (reused from frame to frame), else a new one.
-    """
-    h = panel_rgb.shape[0]
-    w = _left_panel_width(overlay_bgr.shape[1], overlay_bgr.shape[0], h)
-    if out is None or out.shape != (h, w + panel_rgb.shape[1], 3):
-        out = np.empty((h, w + panel_rgb.shape[1], 3), np.uint8)
-    left = cv2.resize(overlay_bgr, (w, h), interpolation=cv2.INTER_LINEAR)
-    out[:, :w] = cv2.cvtColor(left, cv2.COLOR_BGR2RGB)
-    out[:, w:] = panel_rgb
-    return out
-
-
-def plot_angles(
-    head_pitch: npt.ArrayLike, head_yaw: npt.ArrayLike, *, fps: float, size: tuple[int, int] = (900, 360)
-) -> npt.NDArray[np.uint8]:
-    """An RGB plot of head nick (FAP 48, head_pitch) and turn (FAP 49, head_yaw) over time [AU]."""
-    width, height = size
-    img = np.full((height, width, 3), 255, np.uint8)
-    pitch, yaw = np.asarray(head_pitch, float), np.asarray(head_yaw, float)
-    n = len(pitch)
-    left, right, top, bottom = 70, 20, 30, 40
-    vmax = max(1000.0, float(np.max(np.abs(np.concatenate([pitch, yaw])))) if n else 1000.0) * 1.1
-
-    def xy(k: float, v: float) -> tuple[int, int]:
-        x = left + (width - left - right) * (k / max(n - 1, 1))
-        y = top + (height - top - bottom) * (0.5 - 0.5 * v / vmax)
-        return int(round(x)), int(round(y))
-
-    grey, black = (200, 200, 200), (0, 0, 0)
-    cv2.line(img, xy(0, 0), xy(max(n - 1, 1), 0), grey, 1)
-    cv2.rectangle(img, (left, top), (width - right, height - bottom), black, 1)
-    for value in (-vmax / 1.1, vmax / 1.1):
-        cv2.putText(img, f"{value:+.0f}", (5, xy(0, value)[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, black, 1)
-    for seconds in range(0, int(n / fps) + 1, max(1, int(n / fps / 10) or 1)):
-        x = xy(seconds * fps, 0)[0]
-        cv2.putText(
-            img, f"{seconds}s", (x - 8, height - bottom + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, black, 1
-        )
-    curves = (
-        (pitch, (200, 30, 30), "nick: FAP 48 head_pitch [1e-5 rad]", left + 5),
-        (yaw, (30, 30, 200), "turn: FAP 49 head_yaw [1e-5 rad]", left + 330),
-    )
-    for values, colour, label, label_x in curves:
-        if n > 1:
-            pts = np.array([xy(k, v) for k, v in enumerate(values)], np.int32)
-            cv2.polylines(img, [pts], False, colour, 2, lineType=cv2.LINE_AA)
-        cv2.putText(img, label, (label_x, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1)
-    return img
-
-
-def _summary(source, observations, pose_frames, pipeline, stage_ms, fps, render, nick_cue) -> dict:  # noqa: ANN001
-    n = len(observations)
-    tracked = {
-        side: sum(getattr(o, f"{side}_hand").state.value == "tracked" for o in observations) / n
-        for side in ("right", "left")
-    }
+def _summary(
+    source: object,
+    outcome: LoopOutcome,
+    stats: _RunStats,
+    pipeline: Pipeline,
+    fps: float,
+    render: bool,
+    nick_cue: str,
+) -> dict[str, Any]:
+    """The content of ``summary.json`` (but the physics and the outputs)."""
+    n = outcome.frames
     stages = {
-        k: {"median_ms": float(np.median(v)), "p90_ms": float(np.percentile(v, 90))}
-        for k, v in stage_ms.items()
-        if v
+        name: {"median_ms": r.percentile(50), "p90_ms": r.percentile(90)}
+        for name, r in {
+            **stats.stage_ms,
+            **({"render": outcome.group_ms["render"]} if "render" in outcome.group_ms else {}),
+            "latency": outcome.latency_ms,
+        }.items()
+        if r.count
     }
     stages.update(pipeline.timer.summary())
     return {
@@ -523,21 +531,35 @@ def _summary(source, observations, pose_frames, pipeline, stage_ms, fps, render,
         "frames": n,
         "source_fps": fps,
         "duration_s": n / fps,
+        "interrupted": outcome.interrupted,
+        "stopped_by": outcome.reason,
+        "frames_written": dict(outcome.outputs),
         "rendered": bool(render),
-        "hand_tracked_fraction": tracked,
-        "head_tracked_fraction": sum(o.head.state.value != "lost" for o in observations) / n,
+        "hand_tracked_fraction": {side: stats.hand_tracked[side].fraction for side in SIDES},
+        "head_tracked_fraction": stats.head_found.fraction,
+        "tracking": {
+            **{
+                f"{side}_hand": {
+                    "known_fraction": stats.hand_known[side].fraction,
+                    "tracked_fraction": stats.hand_tracked[side].fraction,
+                }
+                for side in SIDES
+            },
+            "head_found_fraction": stats.head_found.fraction,
+            "face_status": dict(stats.face_status.counts),
+        },
         "nick_cue": nick_cue,
         "calibration": {
             "calibrated": pipeline.mapping.calibrated,
             "scale": pipeline.mapping.scale,
         },
         "stages": stages,
-        "outputs": [name for name in OUTPUTS if render or not name.endswith(".mp4")],
+        "percentiles": (
+            "exact"
+            if all(r.exact for r in (*stats.stage_ms.values(), outcome.latency_ms))
+            else f"from a uniform sample of {outcome.latency_ms.capacity} frames per stage (retarget.stats)"
+        ),
     }
-
-
-def _write_json(path: Path, payload: dict) -> None:
-    write_text_atomic(path, json.dumps(payload, indent=2) + "\n")
 
 
 def stderr_progress(label: str) -> Callable[[int, int | None], None]:
