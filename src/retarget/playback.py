@@ -1,6 +1,7 @@
 """The receiving side of the paper: play BAP/FAP animation on the avatar and render a video.
 
-FBA frames -> avatar poses (:mod:`retarget.fba.conversion`) -> offscreen render -> MP4 / PNG.
+FBA frames -> avatar poses (:class:`retarget.fba.conversion.FbaPoser`) -> offscreen render ->
+MP4 / PNG, frame by frame through the one frame loop (:mod:`retarget.frame_loop`).
 Nothing here needs the tracker. The file is authoritative: the poses are shown as they are, unless
 ``physics=True`` plays them through the simulated avatar (:mod:`retarget.physics`).
 """
@@ -8,20 +9,19 @@ Nothing here needs the tracker. The file is authoritative: the poses are shown a
 from __future__ import annotations
 
 import logging
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
-
-import mujoco
-import numpy as np
 
 from retarget.avatar import Avatar, load_avatar
 from retarget.exceptions import FbaError, RetargetError
 from retarget.fba import FbaAnimation, read_fba
-from retarget.fba.conversion import ClipReport, animation_to_poses
+from retarget.fba.conversion import ClipReport, FbaPoser, animation_frames
 from retarget.fba.inspect import vreng_degree_hint
-from retarget.render import AvatarRenderer, Mp4Writer, RenderSettings, write_png
+from retarget.frame_loop import LoopFrame, drive
+from retarget.render import RenderSettings
+from retarget.sinks import AvatarVideoSink
 
 logger = logging.getLogger(__name__)
 
@@ -90,9 +90,12 @@ def play(
 ) -> PlayResult:
     """Play FBA files on the avatar and write a video and/or PNG frames.
 
+    The frames are rendered and written one by one (:func:`retarget.frame_loop.drive`): stopped
+    midway, the video holds the frames rendered so far.
+
     Args:
         paths: one ``.bap`` and/or one ``.fap`` file.
-        out: MP4 path (H.264), or ``None`` for none.
+        out: MP4 path (H.264, ending in ``.mp4``), or ``None`` for none.
         png_dir: folder for ``frame_00000.png`` ..., or ``None``.
         camera: ``front`` or ``operator`` (any camera of the model).
         settings: render size and quality (default 640x480, CPU-cheap).
@@ -101,60 +104,56 @@ def play(
         progress: called as ``progress(done, total)`` after each frame.
         physics: show the simulated avatar following the file's poses (every arm driven) instead
             of the poses themselves.
+
+    Raises:
+        RetargetError: nothing to write, an unknown camera, a bad output path; FbaError for a
+            bad file (before anything is written).
     """
     if out is None and png_dir is None:
         raise RetargetError("nothing to write: give an output video and/or a PNG folder")
     avatar = avatar or load_avatar()
     bap, fap = load_animations(paths, source_unit=source_unit)
     fps = (bap or fap).fps  # type: ignore[union-attr]
-    poses, clip = animation_to_poses(avatar, bap=bap, fap=fap)
+    total = max(a.n_frames for a in (bap, fap) if a is not None)
     notes = []
     if bap is not None and source_unit is None:
         hint = vreng_degree_hint(bap)
         if hint:
             notes.append(hint)
     settings = settings or RenderSettings()
-    model = avatar.model
-    report = None
+    stage = None
     if physics:
         from retarget.physics import PhysicsStage
 
         stage = PhysicsStage(avatar, fps=fps)
-        poses = np.array([stage.step(qpos).qpos for qpos in poses])
-        model, report = stage.model, stage.report()
-    data = mujoco.MjData(model)
-    png_path = Path(png_dir) if png_dir is not None else None
-    times: list[float] = []
+    model = stage.model if stage is not None else avatar.model
+    poser = FbaPoser(avatar)
 
-    with AvatarRenderer(model, settings) as renderer:
-        if camera not in renderer.camera_names:
-            raise RetargetError(f"unknown camera {camera!r}; choose from {renderer.camera_names}")
-        writer = Mp4Writer(out, fps=fps, size=(settings.width, settings.height)) if out else None
-        try:
-            for k, qpos in enumerate(poses):
-                data.qpos[:] = qpos
-                mujoco.mj_kinematics(model, data)
-                t0 = time.perf_counter()
-                frame = renderer.render(data, camera)
-                times.append(time.perf_counter() - t0)
-                if writer is not None:
-                    writer.write(frame)
-                if png_path is not None:
-                    write_png(png_path / f"frame_{k:05d}.png", frame)
-                if progress is not None:
-                    progress(k + 1, len(poses))
-        except BaseException:
-            if writer is not None:
-                writer.close(keep=False)
-            raise
-        video = writer.close() if writer is not None else None
+    def frames() -> Iterator[LoopFrame]:
+        for k, parameters in enumerate(animation_frames(bap, fap)):
+            qpos = poser.pose(**parameters)
+            if stage is not None:
+                qpos = stage.step(qpos).qpos
+            yield LoopFrame(index=k, time_s=k / fps, qpos=qpos)
+
+    with ExitStack() as stack:
+        video = AvatarVideoSink(model, settings, camera=camera, video=out, png_dir=png_dir, fps=fps)
+        stack.enter_context(video)
+        outcome = drive(
+            frames(),
+            [video],
+            progress=(lambda o: progress(o.frames, total)) if progress is not None else None,
+        )
+    clip = poser.report()
+    if clip.total:
+        logger.info("clipped %d joint values to the avatar's limits: %s", clip.total, clip.clipped)
     return PlayResult(
-        video=video,
-        png_dir=png_path,
-        frames=len(poses),
+        video=Path(out) if out is not None else None,
+        png_dir=Path(png_dir) if png_dir is not None else None,
+        frames=outcome.frames,
         fps=fps,
         clip=clip,
-        render_ms_median=float(np.median(times) * 1e3) if times else 0.0,
+        render_ms_median=video.render_ms.percentile(50) if video.render_ms.count else 0.0,
         notes=tuple(notes),
-        physics=report,
+        physics=stage.report() if stage is not None else None,
     )
