@@ -4,15 +4,17 @@ The sender runs the whole pipeline and sends one FBA packet per frame (:mod:`ret
 UDP and/or serves it to WebSocket clients (browsers; a client joining gets an intra frame at
 once), and optionally the pose as VMC over OSC for VTuber apps. The receiver listens for UDP
 (loopback unless told otherwise) or connects to a sender's WebSocket, decodes, and writes
-``animation.bap``/``animation.fap`` and ``avatar.mp4``: the same chain as ``retarget play`` from
-FBA frames onward; nothing on this side needs the tracker.
+``animation.bap``/``animation.fap`` and ``avatar.mp4`` frame by frame as they arrive: the same
+frame loop and sinks as ``retarget play`` from FBA frames onward; nothing on this side needs the
+tracker.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Iterator
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,8 +23,8 @@ import numpy.typing as npt
 
 from retarget.avatar import Avatar, load_avatar
 from retarget.exceptions import RetargetError
-from retarget.fba import write_bap, write_fap
-from retarget.fba.conversion import animation_to_poses, fba_map
+from retarget.fba.conversion import FbaPoser, fba_map
+from retarget.frame_loop import LoopFrame, LoopOutcome, Sink, drive
 from retarget.net import (
     FbaDecoder,
     FbaEncoder,
@@ -34,10 +36,11 @@ from retarget.net import (
     VmcSender,
     WebSocketBroadcaster,
     WebSocketReceiver,
-    animations_from_frames,
 )
 from retarget.net.defaults import DEFAULT_INTRA_INTERVAL, DEFAULT_QUANT_SCALE
 from retarget.net.udp import bare_host
+from retarget.render import RenderSettings
+from retarget.sinks import AvatarVideoSink, FbaFileSink, output_folder
 
 logger = logging.getLogger(__name__)
 
@@ -161,106 +164,157 @@ def receive(
     png_dir: str | Path | None = None,
     avatar: Avatar | None = None,
     on_ready: Callable[[int], None] | None = None,
+    clock: Callable[[], float] = time.monotonic,
 ) -> ReceiveResult:
     """Receive an FBA stream until ``duration_s`` passes or the sender is quiet for ``idle_timeout_s``.
+
+    Each frame is written as it arrives (:func:`retarget.frame_loop.drive`): ``animation.bap`` /
+    ``animation.fap`` with the frame's parameters as received, ``avatar.mp4`` (and PNG frames) with
+    the avatar in its pose. Memory stays flat however long the stream; stopped midway (Ctrl-C), the
+    files hold the frames received. The address is bound (or the sender connected) before anything
+    is made, and every output is opened before the first frame: a refused address or a bad path
+    leaves nothing behind.
 
     Args:
         listen: (host, port) to bind for UDP (port 0 picks a free one, reported through
             ``on_ready``), or a ``ws://HOST:PORT/fba`` URL of a sender serving WebSocket clients.
-        out_dir: where ``animation.bap``, ``animation.fap`` and ``avatar.mp4`` go.
+        out_dir: where ``animation.bap``, ``animation.fap`` and ``avatar.mp4`` go (created).
         allow_remote: bind a non-loopback address.
         fps: frame rate of the written files [Hz].
-        duration_s: stop after this long (``None``: only the idle timeout stops it).
+        duration_s: stop after this long (``None``: only the idle timeout stops it) [s].
         idle_timeout_s: stop when nothing arrived for this long after the first packet [s].
         render: write ``avatar.mp4``.
         png_dir: also write the rendered frames as ``frame_00000.png`` ... into this folder.
         avatar: the avatar.
-        on_ready: called with the bound port once listening.
-    """
-    from retarget.playback import play
+        on_ready: called with the bound port once listening (UDP).
+        clock: the clock of ``duration_s`` and ``idle_timeout_s`` [s].
 
+    Raises:
+        RetargetError: no frame arrived (nothing is left behind), the address is refused, or an
+            output path is a file or cannot be written.
+    """
     avatar = avatar or load_avatar()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    if isinstance(listen, str):
-        frames, stats = _receive_websocket(listen, duration_s, idle_timeout_s)
-        where = listen
-    else:
-        frames, stats = _receive_udp(listen, allow_remote, duration_s, idle_timeout_s, on_ready)
-        where = f"{listen[0]}:{listen[1]}"
-    if not frames:
-        raise RetargetError(f"no FBA frames arrived from {where}")
-    bap, fap = animations_from_frames(frames, fps=fps, name="received")
-    files: list[Path] = []
-    if bap is not None:
-        files.append(write_bap(bap, out / "animation.bap", version="3.2"))
-    if fap is not None:
-        files.append(write_fap(fap, out / "animation.fap"))
-    if render or png_dir is not None:
-        animation_to_poses(avatar, bap=bap, fap=fap)  # validates before rendering
-        result = play(files, out=out / "avatar.mp4" if render else None, png_dir=png_dir, avatar=avatar)
-        if result.video is not None:
-            files.append(result.video)
-    return ReceiveResult(frames=len(frames), stats=stats, files=tuple(files))
+    for path, what in ((out, "output folder"), (png_dir, "PNG folder")):
+        if path is not None and Path(path).exists() and not Path(path).is_dir():
+            raise RetargetError(f"the {what} {path} is a file; expected a folder (created if missing)")
+    with ExitStack() as stack:
+        stats: StreamStats
+        flush: Callable[[], list[FbaFrame]] = list
+        if isinstance(listen, str):
+            client = stack.enter_context(WebSocketReceiver(listen))
+            stats = StreamStats()
+            poll = _websocket_poll(client, stats)
+            where = listen
+        else:
+            receiver = stack.enter_context(FbaReceiver(listen[0], listen[1], allow_remote=allow_remote))
+            stats = receiver.stats
+            poll, flush = (lambda: receiver.poll(0.05)), receiver.flush
+            where = f"{listen[0]}:{listen[1]}"
+            if on_ready is not None:
+                on_ready(receiver.port)
+        folder = output_folder(stack, out)
+        sinks: list[Sink] = [stack.enter_context(FbaFileSink(folder, name="received", fps=fps))]
+        poser = None
+        if render or png_dir is not None:
+            video = AvatarVideoSink(
+                avatar.model,
+                RenderSettings(),
+                camera="front",
+                video=folder / "avatar.mp4" if render else None,
+                png_dir=png_dir,
+                fps=fps,
+            )
+            sinks.append(stack.enter_context(video))
+            poser = FbaPoser(avatar)
+
+        def check(outcome: LoopOutcome) -> None:
+            if not outcome.frames:
+                raise RetargetError(f"no FBA frames arrived from {where}")
+
+        frames = _arrivals(
+            poll,
+            flush,
+            duration_s=duration_s,
+            idle_timeout_s=idle_timeout_s,
+            clock=clock,
+            fps=fps,
+            poser=poser,
+        )
+        outcome = drive(frames, sinks, check=check)
+    names = ("animation.bap", "animation.fap", "avatar.mp4")
+    files = tuple(folder / name for name in names if name in outcome.outputs)
+    return ReceiveResult(frames=outcome.frames, stats=stats, files=files)
 
 
-def _until(
-    duration_s: float | None, idle_timeout_s: float, poll: Callable[[], list[FbaFrame] | None]
-) -> list[FbaFrame]:
-    """Poll until ``duration_s``, ``idle_timeout_s`` after the last frame, or ``poll`` says the end (None)."""
-    frames: list[FbaFrame] = []
-    start = time.monotonic()
+def _arrivals(
+    poll: Callable[[], list[FbaFrame] | None],
+    flush: Callable[[], list[FbaFrame]],
+    *,
+    duration_s: float | None,
+    idle_timeout_s: float,
+    clock: Callable[[], float],
+    fps: float,
+    poser: FbaPoser | None,
+) -> Iterator[LoopFrame]:
+    """The frames as they arrive; then what the receiver still holds (``flush``).
+
+    The stream ends after ``duration_s``, ``idle_timeout_s`` after the last frame, or when ``poll``
+    says so (``None``). ``poser`` turns each frame into the avatar's pose (for a video), or is
+    ``None``.
+    """
+    index = 0
+
+    def loop_frame(frame: FbaFrame) -> LoopFrame:
+        qpos = None
+        if poser is not None:
+            qpos = poser.pose(
+                bap_values=frame.bap_values,
+                bap_mask=frame.bap_mask,
+                fap_values=frame.fap_values,
+                fap_mask=frame.fap_mask,
+            )
+        return LoopFrame(
+            index=index, time_s=index / fps, qpos=qpos, fba=frame, input_at_s=time.perf_counter()
+        )
+
+    start = clock()
     last = None
     while True:
         got = poll()
         if got is None:
-            return frames
-        now = time.monotonic()
+            break
+        now = clock()
+        for frame in got:
+            yield loop_frame(frame)
+            index += 1
         if got:
-            frames += got
             last = now
         if duration_s is not None and now - start >= duration_s:
-            return frames
+            break
         if last is not None and now - last >= idle_timeout_s:
-            return frames
+            break
+    for frame in flush():
+        yield loop_frame(frame)
+        index += 1
 
 
-def _receive_udp(
-    listen: tuple[str, int],
-    allow_remote: bool,
-    duration_s: float | None,
-    idle_timeout_s: float,
-    on_ready: Callable[[int], None] | None,
-) -> tuple[list[FbaFrame], StreamStats]:
-    with FbaReceiver(listen[0], listen[1], allow_remote=allow_remote) as receiver:
-        if on_ready is not None:
-            on_ready(receiver.port)
-        frames = _until(duration_s, idle_timeout_s, lambda: receiver.poll(0.05))
-        return frames + receiver.flush(), receiver.stats
-
-
-def _receive_websocket(
-    url: str, duration_s: float | None, idle_timeout_s: float
-) -> tuple[list[FbaFrame], StreamStats]:
+def _websocket_poll(client: WebSocketReceiver, stats: StreamStats) -> Callable[[], list[FbaFrame] | None]:
     """TCP neither loses nor reorders: decode in arrival order; skip P frames until the first intra."""
-    stats = StreamStats()
     decoder = FbaDecoder()
 
-    with WebSocketReceiver(url) as client:
+    def poll() -> list[FbaFrame] | None:
+        try:
+            packet = client.recv(0.05)
+        except StreamClosedError as err:
+            if err.normal:  # normal end / sender going away
+                return None
+            raise
+        if packet is None:
+            return []
+        stats.received += 1
+        stats.bytes += len(packet)
+        frame = stats.decode(decoder, packet)
+        return [] if frame is None else [frame]
 
-        def poll() -> list[FbaFrame] | None:
-            try:
-                packet = client.recv(0.05)
-            except StreamClosedError as err:
-                if err.normal:  # normal end / sender going away
-                    return None
-                raise
-            if packet is None:
-                return []
-            stats.received += 1
-            stats.bytes += len(packet)
-            frame = stats.decode(decoder, packet)
-            return [] if frame is None else [frame]
-
-        frames = _until(duration_s, idle_timeout_s, poll)
-    return frames, stats
+    return poll
