@@ -1,18 +1,27 @@
 """The ``retarget`` command: a thin shell over the library.
 
-Parses arguments, calls the library, and turns library errors into one line on stderr with a
-non-zero exit code (1 for a failed job, 2 for a usage error). ``-v`` shows log messages and, on an
-error, the traceback.
+Parses arguments, calls the library, and turns library errors (and the operating system's: a
+path that cannot be written) into one line on stderr with a non-zero exit code: 1 for a failed
+job, 2 for a usage error, 130 after Ctrl-C and 143 after SIGTERM. Both signals stop a run
+cleanly: the outputs keep the frames made so far (:mod:`retarget.frame_loop`). ``-v`` shows log
+messages and, on an error, the traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import json
 import logging
 import os
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from types import FrameType
 
 # OpenCV and its FFmpeg print warnings of their own on a bad file or camera; the CLI reports the
 # problem itself, in one line. (-8 = AV_LOG_QUIET)
@@ -30,11 +39,50 @@ logger = logging.getLogger("retarget")
 CAMERAS = ("front", "operator")
 
 
+#: Exit codes after a signal (128 + its number, as a shell reports it).
+EXIT_SIGINT = 130
+EXIT_SIGTERM = 143
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread as Ctrl-C raises ``KeyboardInterrupt``.
+
+    A ``BaseException`` like ``KeyboardInterrupt``: ``except Exception`` does not swallow it.
+    """
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    raise Terminated("SIGTERM")
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """While the command runs, SIGTERM raises :class:`Terminated` (in the main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 class _Parser(argparse.ArgumentParser):
     """An ArgumentParser whose usage errors are one line: ``retarget: error: ...``."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _frame_count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number of frames >= 1; got {text!r}")
+    return value
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -139,6 +187,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from retarget.config import RunConfig
     from retarget.run import run, stderr_progress
 
+    started = time.time()
+    if args.config and Path(args.config).is_dir():
+        raise RetargetError(f"--config {args.config} is a folder; expected a TOML file")
     config = RunConfig.from_toml(args.config) if args.config else RunConfig()
     if args.no_physics:
         config = dataclasses.replace(config, physics=dataclasses.replace(config.physics, enabled=False))
@@ -192,6 +243,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
             progress=None if live else stderr_progress("retarget " + args.command),
             live_report=(lambda line: print(line, file=sys.stderr)) if live else None,
         )
+    except BaseException:
+        _report_kept(Path(args.out), since=started)
+        raise
     finally:
         if streamer is not None:
             streamer.close()
@@ -205,6 +259,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
             f"({streamer.bytes * 8 / 1000 / max(seconds, 1e-9):.1f} kbit/s)"
         )
     return 0
+
+
+def _report_kept(out: Path, *, since: float) -> None:
+    """After a run stopped midway: what it kept, from the ``summary.json`` it wrote (on stdout)."""
+    path = out / "summary.json"
+    try:
+        if path.stat().st_mtime < since:
+            return  # a previous run's
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return
+    if summary.get("interrupted"):
+        if sys.stderr.isatty():
+            sys.stderr.write("\n")
+        kept, why = ", ".join(summary.get("outputs", [])), summary.get("stopped_by")
+        print(f"stopped by {why}: kept {summary.get('frames')} frames in {out.resolve()}: {kept}")
 
 
 def _cmd_receive(args: argparse.Namespace) -> int:
@@ -365,7 +435,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--camera", type=int, default=None, metavar="N", help="a live camera index")
     run.add_argument("--out", default="out/run", help="output folder [default: %(default)s]")
     run.add_argument("--config", default=None, metavar="FILE", help="a TOML config (camera set-up, ...)")
-    run.add_argument("--max-frames", type=int, default=None, metavar="N", help="stop after N frames")
+    run.add_argument(
+        "--max-frames", type=_frame_count, default=None, metavar="N", help="stop after N frames (N >= 1)"
+    )
     run.add_argument("--no-render", action="store_true", help="write no videos (animation files only)")
     run.add_argument(
         "--no-physics",
@@ -497,15 +569,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
     )
     try:
-        return int(args.func(args))
+        with _sigterm_raises():
+            return int(args.func(args))
     except (RetargetError, TrackingError) as err:
         if args.verbose:
             logger.exception("failed")
         print(f"retarget: error: {err}", file=sys.stderr)
         return 1
+    except OSError as err:  # a path the library did not check (a folder as a file, no permission)
+        if args.verbose:
+            logger.exception("failed")
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"retarget: error: {where}{err.strerror or err}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
-        print("retarget: interrupted", file=sys.stderr)
-        return 130
+        print("retarget: interrupted (Ctrl-C)", file=sys.stderr)
+        return EXIT_SIGINT
+    except Terminated:
+        print("retarget: terminated (SIGTERM)", file=sys.stderr)
+        return EXIT_SIGTERM
 
 
 if __name__ == "__main__":
