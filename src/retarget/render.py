@@ -304,10 +304,10 @@ def check_video_path(path: str | Path) -> Path:
         RenderError: naming the path and what is expected.
     """
     path = Path(path)
-    if path.suffix.lower() != ".mp4":
-        raise RenderError(f"the video is written as H.264 MP4: give a path ending in .mp4, not {str(path)!r}")
     if path.is_dir():
         raise RenderError(f"{path} is a folder; expected the path of the .mp4 file to write")
+    if path.suffix.lower() != ".mp4":
+        raise RenderError(f"the video is written as H.264 MP4: give a path ending in .mp4, not {str(path)!r}")
     return path
 
 
