@@ -285,8 +285,12 @@ def _cmd_receive(args: argparse.Namespace) -> int:
 
         parse_url(args.source)  # a bad URL fails before the "receiving" line
     listen: tuple[str, int] | str = args.source or parse_address(args.listen)
-    where = listen if isinstance(listen, str) else f"{listen[0]}:{listen[1]}"
-    print(f"receiving from {where} (stops {args.idle_timeout:g} s after the stream ends)", file=sys.stderr)
+
+    def ready(port: int) -> None:
+        where = listen if isinstance(listen, str) else f"{listen[0]}:{port}"
+        stops = f"stops {args.idle_timeout:g} s after the stream ends"
+        print(f"receiving from {where} ({stops})", file=sys.stderr)
+
     result = receive(
         listen,
         args.out,
@@ -296,6 +300,7 @@ def _cmd_receive(args: argparse.Namespace) -> int:
         idle_timeout_s=args.idle_timeout,
         render=not args.no_render,
         png_dir=args.png_dir,
+        on_ready=ready,
     )
     s = result.stats
     print(

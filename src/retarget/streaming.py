@@ -39,6 +39,7 @@ from retarget.net import (
 )
 from retarget.net.defaults import DEFAULT_INTRA_INTERVAL, DEFAULT_QUANT_SCALE
 from retarget.net.udp import bare_host
+from retarget.net.websocket_receiver import parse_url
 from retarget.render import RenderSettings
 from retarget.sinks import AvatarVideoSink, FbaFileSink, output_folder
 
@@ -186,7 +187,8 @@ def receive(
         render: write ``avatar.mp4``.
         png_dir: also write the rendered frames as ``frame_00000.png`` ... into this folder.
         avatar: the avatar.
-        on_ready: called with the bound port once listening (UDP).
+        on_ready: called once listening (or connected) with every output open: with the bound
+            port (UDP; packets that arrived before it are kept) or the sender's port (WebSocket).
         clock: the clock of ``duration_s`` and ``idle_timeout_s`` [s].
 
     Raises:
@@ -210,9 +212,7 @@ def receive(
             receiver = stack.enter_context(FbaReceiver(listen[0], listen[1], allow_remote=allow_remote))
             stats = receiver.stats
             poll, flush = (lambda: receiver.poll(0.05)), receiver.flush
-            where = f"{listen[0]}:{listen[1]}"
-            if on_ready is not None:
-                on_ready(receiver.port)
+            where = f"{listen[0]}:{receiver.port}"
         folder = output_folder(stack, out)
         sinks: list[Sink] = [stack.enter_context(FbaFileSink(folder, name="received", fps=fps))]
         poser = None
@@ -231,6 +231,9 @@ def receive(
         def check(outcome: LoopOutcome) -> None:
             if not outcome.frames:
                 raise RetargetError(f"no FBA frames arrived from {where}")
+
+        if on_ready is not None:  # every output is open: what arrives from now on is written
+            on_ready(receiver.port if not isinstance(listen, str) else parse_url(listen)[1])
 
         frames = _arrivals(
             poll,
