@@ -3,7 +3,9 @@
 One core (the process is pinned to CPU 0, OpenCV to one thread). Each clip runs twice in the same
 process: without rendering (animation files only) and with the avatar rendered at 640x480 (both
 videos written), the simulated avatar on (the default; ``--no-physics`` for the kinematic one). The
-``physics`` column is the physics stage (simulation and its measurements). When MediaPipe is
+``physics`` column is the physics stage (simulation and its measurements), ``files`` the outputs
+written frame by frame (BAP/FAP, tracks.csv, the BVH's spool, the plot's series; the same frame
+loop as ``retarget run``, :mod:`retarget.frame_loop`), ``render`` both videos. When MediaPipe is
 importable (the optional ``bench`` extra, in a separate venv), MediaPipe Holistic runs on the same
 frames in the same process: our speed is printed as a ratio to it and the physics stage as a share
 of its per-frame time; without it the share is taken against the per-frame time recorded in
@@ -37,7 +39,7 @@ from retarget.run import run  # noqa: E402
 
 cv2.setNumThreads(1)
 CLIPS = ("comprendpas.mpg", "head_nodding.mp4", "WolfgangLanger_Pexels.mp4", "SOUP.mp4")
-STAGES = ("decode", "track", "map_filter", "ik", "head", "behaviours", "physics", "render")
+STAGES = ("decode", "track", "map_filter", "ik", "head", "behaviours", "physics", "files", "render")
 
 
 def recorded_mediapipe_ms(data: Path, clip: str) -> float | None:

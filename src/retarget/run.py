@@ -34,7 +34,7 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -55,7 +55,8 @@ from retarget.frame_loop import LoopFrame, LoopOutcome, Sink, drive
 from retarget.physics import SIDES, PhysicsStage
 from retarget.pipeline import Pipeline, PoseFrame
 from retarget.render import RenderSettings
-from retarget.run_outputs import AnglesPlotSink, SideBySideSink, TracksSink, avatar_size
+from retarget.run_outputs import AnglesPlotSink, SideBySideSink, TracksSink
+from retarget.run_outputs import avatar_size as default_avatar_size
 from retarget.sinks import AvatarVideoSink, BvhSink, CallbackSink, FbaFileSink, PoseRecorder, output_folder
 from retarget.stats import Counter, Reservoir, Tally
 
@@ -181,38 +182,28 @@ def run(
             pipeline.mapping.adopt_calibration(calibration)
         tracker = Tracker(tracker_config(config))
 
-        def add(sink: Sink) -> Sink:
-            sinks.append(stack.enter_context(sink))
-            return sink
-
         sinks: list[Sink] = []
         if on_frame is not None:
-            add(CallbackSink(on_frame))  # first: the network sees the frame before the files
-        add(FbaFileSink(out, name="animation", fps=fps))
-        add(BvhSink(avatar, out / "animation.bvh", fps=fps))
-        add(TracksSink(out / "tracks.csv"))
+            _add(stack, sinks, CallbackSink(on_frame))  # first: the network sees the frame first
+        _add(stack, sinks, FbaFileSink(out, name="animation", fps=fps))
+        _add(stack, sinks, BvhSink(avatar, out / "animation.bvh", fps=fps))
+        _add(stack, sinks, TracksSink(out / "tracks.csv"))
         if render:
-            size = avatar_size or _default_avatar_size(height)
-            panel = add(
-                AvatarVideoSink(
-                    scene_model,
-                    RenderSettings(*size),
-                    camera=avatar_camera,
-                    video=out / "avatar.mp4",
-                    fps=fps,
-                )
+            settings = RenderSettings(*(avatar_size or default_avatar_size(height)))
+            mp4 = out / "avatar.mp4"
+            video = _add(
+                stack, sinks, AvatarVideoSink(scene_model, settings, camera=avatar_camera, video=mp4, fps=fps)
             )
-            add(
-                SideBySideSink(
-                    out / "side_by_side.mp4",
-                    fps=fps,
-                    input_size=(width, height),
-                    avatar=panel,  # type: ignore[arg-type]
-                    overlay=lambda f: draw_overlay(f.image, f.observation, tracker.debug),  # type: ignore[arg-type]
-                )
+
+            def overlay(frame: LoopFrame) -> npt.NDArray[np.uint8]:
+                return draw_overlay(frame.image, frame.observation, tracker.debug)  # type: ignore[arg-type]
+
+            side = SideBySideSink(
+                out / "side_by_side.mp4", fps=fps, input_size=(width, height), avatar=video, overlay=overlay
             )
-        add(AnglesPlotSink(out / "angles.png", fps=fps))
-        recorder = add(PoseRecorder()) if keep_frames else None
+            _add(stack, sinks, side)
+        _add(stack, sinks, AnglesPlotSink(out / "angles.png", fps=fps))
+        recorder = _add(stack, sinks, PoseRecorder()) if keep_frames else None
 
         stats = _RunStats()
         frames = _frames(src, tracker, pipeline, behaviours, physics, stats, avatar, max_frames)
@@ -224,9 +215,8 @@ def run(
                 _summary(source, outcome, stats, pipeline, fps, render, tracker.config.head_motion.nick_cue)
             )
             summary["physics"] = physics.report() if physics is not None else {"enabled": False}
-            summary["outputs"] = [
-                name for name in OUTPUTS if name in outcome.outputs or name == "summary.json"
-            ]
+            written = {*outcome.outputs, "summary.json"}
+            summary["outputs"] = [name for name in OUTPUTS if name in written]
             write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
 
         def check(outcome: LoopOutcome) -> None:
@@ -248,15 +238,23 @@ def run(
         out_dir=out,
         frames=outcome.frames,
         fps=fps,
-        poses=np.array(recorder.poses) if isinstance(recorder, PoseRecorder) else None,
-        pose_frames=recorder.pose_frames if isinstance(recorder, PoseRecorder) else [],
+        poses=np.array(recorder.poses) if recorder is not None else None,
+        pose_frames=recorder.pose_frames if recorder is not None else [],
         summary=summary,
         reference_poses=(
-            np.array(recorder.reference_poses)
-            if isinstance(recorder, PoseRecorder) and physics is not None
-            else None
+            np.array(recorder.reference_poses) if recorder is not None and physics is not None else None
         ),
     )
+
+
+_SinkT = TypeVar("_SinkT", bound=Sink)
+
+
+def _add(stack: ExitStack, sinks: list[Sink], sink: _SinkT) -> _SinkT:
+    """Enter ``sink`` in ``stack`` (whatever happens, it leaves no temporary file) and list it."""
+    stack.enter_context(sink)
+    sinks.append(sink)
+    return sink
 
 
 @dataclass
@@ -370,10 +368,6 @@ def _progress_reporter(
             last_report = now
 
     return report
-
-
-def _default_avatar_size(height: int) -> tuple[int, int]:
-    return avatar_size(height)
 
 
 class BehaviourLayers:
@@ -516,15 +510,9 @@ def _summary(
 ) -> dict[str, Any]:
     """The content of ``summary.json`` (but the physics and the outputs)."""
     n = outcome.frames
-    stages = {
-        name: {"median_ms": r.percentile(50), "p90_ms": r.percentile(90)}
-        for name, r in {
-            **stats.stage_ms,
-            **({"render": outcome.group_ms["render"]} if "render" in outcome.group_ms else {}),
-            "latency": outcome.latency_ms,
-        }.items()
-        if r.count
-    }
+    timed = {**stats.stage_ms, **outcome.group_ms, "latency": outcome.latency_ms}  # sinks: render, files
+    stages = {name: {"median_ms": r.percentile(50), "p90_ms": r.percentile(90)} for name, r in timed.items()}
+    stages = {name: value for name, value in stages.items() if timed[name].count}
     stages.update(pipeline.timer.summary())
     return {
         "source": str(source),

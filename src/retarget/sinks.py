@@ -354,7 +354,7 @@ class PoseRecorder(Sink):
     Memory grows with the run (some kB a frame): not for live runs.
     """
 
-    group = "memory"
+    group = "keep_frames"
 
     def __init__(self) -> None:
         self.poses: list[npt.NDArray[np.float64]] = []
