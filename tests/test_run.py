@@ -355,3 +355,52 @@ def test_the_side_by_side_writer_size_is_the_size_of_the_frames_it_is_given(
     overlay = np.zeros((height, width, 3), np.uint8)
     panel = np.zeros((panel_h, panel_w, 3), np.uint8)
     assert side_by_side(overlay, panel).shape == (panel_h, writer_w, 3)
+
+
+def test_the_summary_tracking_block_agrees_with_tracks_csv(synthetic_run):
+    """Per hand the share of frames known (any state but lost) and tracked, the head's, counted
+    from the run's own tracks.csv."""
+    _, result, _ = synthetic_run
+    summary = json.loads((result.out_dir / "summary.json").read_text())
+    block = summary["tracking"]
+    with open(result.out_dir / "tracks.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    for side in ("right", "left"):
+        states = [row[f"{side}_hand_state"] for row in rows]
+        known = sum(s != "lost" for s in states) / len(rows)
+        tracked = sum(s == "tracked" for s in states) / len(rows)
+        assert block[f"{side}_hand"] == {"known_fraction": known, "tracked_fraction": tracked}
+        assert 0.0 < tracked <= known
+    assert block["head_found_fraction"] == sum(r["head_state"] != "lost" for r in rows) / len(rows)
+    assert summary["interrupted"] is False and summary["stopped_by"] is None
+    assert summary["frames_written"] == {name: result.frames for name in OUTPUTS if name != "summary.json"}
+    statuses = block["face_status"]  # counted where the tracker reports one (Observation.face_status)
+    assert statuses == {} or sum(statuses.values()) == result.frames
+
+
+def test_no_person_found_frees_the_renderer_and_writes_nothing(tmp_path, shared_data):
+    """The error keeps its traceback (and with it the run's frames) alive: no GL context may be
+    held by it, and no file is left."""
+    import gc
+
+    import mujoco
+
+    from retarget.exceptions import RetargetError
+
+    def live_contexts() -> int:
+        return sum(isinstance(r, mujoco.Renderer) and r._gl_context is not None for r in gc.get_objects())
+
+    before = live_contexts()
+    with pytest.raises(RetargetError, match="no person found in 15 frames") as caught:
+        run(shared_data / "video/no_face.mp4", tmp_path / "out", max_frames=15)
+    assert caught.value.__traceback__ is not None
+    assert live_contexts() == before
+    assert not (tmp_path / "out").exists()
+
+
+def test_max_frames_below_one_is_refused(tmp_path, shared_data):
+    from retarget.exceptions import RetargetError
+
+    with pytest.raises(RetargetError, match="max_frames must be at least 1"):
+        run(shared_data / "video/SOUP.mp4", tmp_path / "out", max_frames=0)
+    assert not (tmp_path / "out").exists()
