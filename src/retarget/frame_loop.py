@@ -248,7 +248,7 @@ def _finish(sinks: Sequence[Sink], outcome: LoopOutcome, *, strict: bool) -> Non
         except Exception as err:  # a sink that cannot finish (ffmpeg died, disk full)
             sink.discard()
             outcome.failed[type(sink).__name__] = str(err)
-            logger.error("%s could not be finished: %s", type(sink).__name__, err)
+            logger.warning("%s could not be finished: %s", type(sink).__name__, err)
             first_error = first_error or err
     if strict and first_error is not None:
         raise first_error
@@ -259,7 +259,7 @@ def _discard(sinks: Sequence[Sink]) -> None:
         try:
             sink.discard()
         except Exception as err:  # keep discarding the others
-            logger.error("%s could not be discarded: %s", type(sink).__name__, err)
+            logger.warning("%s could not be discarded: %s", type(sink).__name__, err)
 
 
 def _close(frames: Iterable[LoopFrame]) -> None:

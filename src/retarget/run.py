@@ -57,8 +57,8 @@ from retarget.pipeline import Pipeline, PoseFrame
 from retarget.render import RenderSettings
 from retarget.run_outputs import AnglesPlotSink, SideBySideSink, TracksSink
 from retarget.run_outputs import avatar_size as default_avatar_size
+from retarget.run_summary import RunStats, run_summary
 from retarget.sinks import AvatarVideoSink, BvhSink, CallbackSink, FbaFileSink, PoseRecorder, output_folder
-from retarget.stats import Counter, Reservoir, Tally
 
 if TYPE_CHECKING:
     from tracking import TrackerConfig, VideoSource
@@ -75,8 +75,6 @@ OUTPUTS = (
     "angles.png",
     "summary.json",
 )
-
-_STAGES = ("decode", "track", "behaviours", "physics")
 
 
 @dataclass
@@ -205,15 +203,14 @@ def run(
         _add(stack, sinks, AnglesPlotSink(out / "angles.png", fps=fps))
         recorder = _add(stack, sinks, PoseRecorder()) if keep_frames else None
 
-        stats = _RunStats()
+        stats = RunStats()
         frames = _frames(src, tracker, pipeline, behaviours, physics, stats, avatar, max_frames)
         total = None if live else getattr(src, "frame_count_hint", None)
         summary: dict[str, Any] = {}
 
         def report(outcome: LoopOutcome) -> None:
-            summary.update(
-                _summary(source, outcome, stats, pipeline, fps, render, tracker.config.head_motion.nick_cue)
-            )
+            nick_cue = tracker.config.head_motion.nick_cue
+            summary.update(run_summary(source, outcome, stats, pipeline, fps, render, nick_cue))
             summary["physics"] = physics.report() if physics is not None else {"enabled": False}
             written = {*outcome.outputs, "summary.json"}
             summary["outputs"] = [name for name in OUTPUTS if name in written]
@@ -257,34 +254,13 @@ def _add(stack: ExitStack, sinks: list[Sink], sink: _SinkT) -> _SinkT:
     return sink
 
 
-@dataclass
-class _RunStats:
-    """What the summary reports of the frames so far, in O(1) memory."""
-
-    stage_ms: dict[str, Reservoir] = field(default_factory=lambda: {k: Reservoir() for k in _STAGES})
-    hand_known: dict[str, Counter] = field(default_factory=lambda: {s: Counter() for s in SIDES})
-    hand_tracked: dict[str, Counter] = field(default_factory=lambda: {s: Counter() for s in SIDES})
-    head_found: Counter = field(default_factory=Counter)
-    face_status: Tally = field(default_factory=Tally)
-
-    def observe(self, obs: Any) -> None:  # noqa: ANN401 - a tracking.Observation
-        for side in SIDES:
-            state = getattr(obs, f"{side}_hand").state.value
-            self.hand_known[side].add(state != "lost")
-            self.hand_tracked[side].add(state == "tracked")
-        self.head_found.add(obs.head.state.value != "lost")
-        face_status = getattr(obs, "face_status", None)  # on the tracker's newer Observation
-        if face_status is not None:
-            self.face_status.add(str(getattr(face_status, "value", face_status)))
-
-
 def _frames(
     src: VideoSource,
     tracker: Any,  # noqa: ANN401 - a tracking.Tracker
     pipeline: Pipeline,
     behaviours: BehaviourLayers,
     physics: PhysicsStage | None,
-    stats: _RunStats,
+    stats: RunStats,
     avatar: Avatar,
     max_frames: int | None,
 ) -> Iterator[LoopFrame]:
@@ -497,57 +473,6 @@ def _calibrate(source: str | Path, config: RunConfig, avatar: Avatar, max_frames
         return None
     mapping.force_calibration()
     return mapping if mapping.calibrated else None
-
-
-def _summary(
-    source: object,
-    outcome: LoopOutcome,
-    stats: _RunStats,
-    pipeline: Pipeline,
-    fps: float,
-    render: bool,
-    nick_cue: str,
-) -> dict[str, Any]:
-    """The content of ``summary.json`` (but the physics and the outputs)."""
-    n = outcome.frames
-    timed = {**stats.stage_ms, **outcome.group_ms, "latency": outcome.latency_ms}  # sinks: render, files
-    stages = {name: {"median_ms": r.percentile(50), "p90_ms": r.percentile(90)} for name, r in timed.items()}
-    stages = {name: value for name, value in stages.items() if timed[name].count}
-    stages.update(pipeline.timer.summary())
-    return {
-        "source": str(source),
-        "frames": n,
-        "source_fps": fps,
-        "duration_s": n / fps,
-        "interrupted": outcome.interrupted,
-        "stopped_by": outcome.reason,
-        "frames_written": dict(outcome.outputs),
-        "rendered": bool(render),
-        "hand_tracked_fraction": {side: stats.hand_tracked[side].fraction for side in SIDES},
-        "head_tracked_fraction": stats.head_found.fraction,
-        "tracking": {
-            **{
-                f"{side}_hand": {
-                    "known_fraction": stats.hand_known[side].fraction,
-                    "tracked_fraction": stats.hand_tracked[side].fraction,
-                }
-                for side in SIDES
-            },
-            "head_found_fraction": stats.head_found.fraction,
-            "face_status": dict(stats.face_status.counts),
-        },
-        "nick_cue": nick_cue,
-        "calibration": {
-            "calibrated": pipeline.mapping.calibrated,
-            "scale": pipeline.mapping.scale,
-        },
-        "stages": stages,
-        "percentiles": (
-            "exact"
-            if all(r.exact for r in (*stats.stage_ms.values(), outcome.latency_ms))
-            else f"from a uniform sample of {outcome.latency_ms.capacity} frames per stage (retarget.stats)"
-        ),
-    }
 
 
 def stderr_progress(label: str) -> Callable[[int, int | None], None]:
