@@ -38,7 +38,8 @@ def avatar():
 def synthetic_run(tmp_path_factory, avatar):
     folder = tmp_path_factory.mktemp("synthetic_run")
     clip = render_synthetic_operator(folder / "input", avatar=avatar)
-    result = run(clip.video, folder / "out", config=RunConfig(camera=synthetic_camera_config(avatar)))
+    config = RunConfig(camera=synthetic_camera_config(avatar))
+    result = run(clip.video, folder / "out", config=config, keep_frames=True)
     with open(clip.ground_truth, newline="") as f:
         truth = list(csv.DictReader(f))
     return clip, result, truth
@@ -159,7 +160,11 @@ def test_real_signer_hands_at_the_face_do_not_jump(tmp_path, shared_data):
     path = tmp_path / "paper.toml"
     path.write_text('[skin]\nmode = "fixed"\n')
     result = run(
-        shared_data / "video/SOUP.mp4", tmp_path / "out", config=RunConfig.from_toml(path), render=False
+        shared_data / "video/SOUP.mp4",
+        tmp_path / "out",
+        config=RunConfig.from_toml(path),
+        render=False,
+        keep_frames=True,
     )
     assert sum(f.targets["right"] is not None for f in result.pose_frames) > 20
     assert np.abs(np.diff(result.poses, axis=0)).max() < 0.3  # rad a frame
@@ -186,7 +191,8 @@ def _frontal_config(tmp_path):
 @pytest.fixture(scope="module")
 def comprendpas_run(tmp_path_factory, shared_data, avatar):
     folder = tmp_path_factory.mktemp("comprendpas")
-    result = run(shared_data / "video/comprendpas.mpg", folder, config=_frontal_config(folder), render=False)
+    config = _frontal_config(folder)
+    result = run(shared_data / "video/comprendpas.mpg", folder, config=config, render=False, keep_frames=True)
     reference = read_bap(shared_data / "video/comprendpas.bap")
     return result, reference
 
@@ -310,7 +316,8 @@ def test_behaviour_layers_show_in_the_written_animation(tmp_path, shared_data, a
         expression=parse_expression("joy:0.8"),
         audio=shared_data / "fba/xface/sample.wav",  # aligned by the run at the clip's 29.97 fps
     )
-    result = run(shared_data / "video/head_nodding.mp4", tmp_path, render=False, behaviour_layers=layers)
+    clip = shared_data / "video/head_nodding.mp4"
+    result = run(clip, tmp_path, render=False, behaviour_layers=layers, keep_frames=True)
     fap = read_fap(tmp_path / "animation.fap")
     jaw = fap.values[:, 2].astype(float)
     n = min(len(jaw), len(speech.faps))
@@ -326,15 +333,15 @@ def test_behaviour_layers_show_in_the_written_animation(tmp_path, shared_data, a
 def test_side_by_side_frame_is_the_resized_input_beside_the_panel_and_reuses_its_buffer():
     import cv2
 
-    from retarget.run import _side_by_side
+    from retarget.run_outputs import side_by_side
 
     rng = np.random.default_rng(0)
     overlay = rng.integers(0, 256, (360, 640, 3), dtype=np.uint8)  # BGR, 16:9
     panel = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)  # RGB
-    out = _side_by_side(overlay, panel)
+    out = side_by_side(overlay, panel)
     left = cv2.resize(overlay, (852, 480), interpolation=cv2.INTER_LINEAR)[..., ::-1]  # 853.3 -> 852, even
     np.testing.assert_array_equal(out, np.hstack([left, panel]))
-    again = _side_by_side(overlay[::-1].copy(), panel, out)
+    again = side_by_side(overlay[::-1].copy(), panel, out)
     assert again is out
     np.testing.assert_array_equal(out[:, 852:], panel)
 
@@ -360,11 +367,60 @@ def test_the_side_by_side_writer_size_is_the_size_of_the_frames_it_is_given(
     width: int, height: int, panel_height: int | None, left_width: int
 ) -> None:
     """One width for the side-by-side writer and each composed frame (103x100: 282 vs 284 once)."""
-    from retarget.run import _avatar_size, _left_panel_width, _side_by_side
+    from retarget.run_outputs import avatar_size, left_panel_width, side_by_side
 
-    panel_w, panel_h = _avatar_size(height) if panel_height is None else (640, panel_height)
-    writer_w = _left_panel_width(width, height, panel_h) + panel_w  # the size run() opens the writer at
+    panel_w, panel_h = avatar_size(height) if panel_height is None else (640, panel_height)
+    writer_w = left_panel_width(width, height, panel_h) + panel_w  # the size run() opens the writer at
     assert writer_w == left_width + panel_w  # the input resized to the panel's height, rounded, even
     overlay = np.zeros((height, width, 3), np.uint8)
     panel = np.zeros((panel_h, panel_w, 3), np.uint8)
-    assert _side_by_side(overlay, panel).shape == (panel_h, writer_w, 3)
+    assert side_by_side(overlay, panel).shape == (panel_h, writer_w, 3)
+
+
+def test_the_summary_tracking_block_agrees_with_tracks_csv(synthetic_run):
+    """Per hand the share of frames known (any state but lost) and tracked, the head's, counted
+    from the run's own tracks.csv."""
+    _, result, _ = synthetic_run
+    summary = json.loads((result.out_dir / "summary.json").read_text())
+    block = summary["tracking"]
+    with open(result.out_dir / "tracks.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    for side in ("right", "left"):
+        states = [row[f"{side}_hand_state"] for row in rows]
+        known = sum(s != "lost" for s in states) / len(rows)
+        tracked = sum(s == "tracked" for s in states) / len(rows)
+        assert block[f"{side}_hand"] == {"known_fraction": known, "tracked_fraction": tracked}
+        assert 0.0 < tracked <= known
+    assert block["head_found_fraction"] == sum(r["head_state"] != "lost" for r in rows) / len(rows)
+    assert summary["interrupted"] is False and summary["stopped_by"] is None
+    assert summary["frames_written"] == {name: result.frames for name in OUTPUTS if name != "summary.json"}
+    statuses = block["face_status"]  # counted where the tracker reports one (Observation.face_status)
+    assert statuses == {} or sum(statuses.values()) == result.frames
+
+
+def test_no_person_found_frees_the_renderer_and_writes_nothing(tmp_path, shared_data):
+    """The error keeps its traceback (and with it the run's frames) alive: no GL context may be
+    held by it, and no file is left."""
+    import gc
+
+    import mujoco
+
+    from retarget.exceptions import RetargetError
+
+    def live_contexts() -> int:
+        return sum(isinstance(r, mujoco.Renderer) and r._gl_context is not None for r in gc.get_objects())
+
+    before = live_contexts()
+    with pytest.raises(RetargetError, match="no person found in 15 frames") as caught:
+        run(shared_data / "video/no_face.mp4", tmp_path / "out", max_frames=15)
+    assert caught.value.__traceback__ is not None
+    assert live_contexts() == before
+    assert not (tmp_path / "out").exists()
+
+
+def test_max_frames_below_one_is_refused(tmp_path, shared_data):
+    from retarget.exceptions import RetargetError
+
+    with pytest.raises(RetargetError, match="max_frames must be at least 1"):
+        run(shared_data / "video/SOUP.mp4", tmp_path / "out", max_frames=0)
+    assert not (tmp_path / "out").exists()
