@@ -45,7 +45,7 @@ class RunStats:
             self.hand_known[side].add(state != "lost")
             self.hand_tracked[side].add(state == "tracked")
         self.head_found.add(obs.head.state.value != "lost")
-        face_status = getattr(obs, "face_status", None)  # on the tracker's newer Observation
+        face_status = getattr(obs, "face_status", None)  # replayed observations may have none
         if face_status is not None:
             self.face_status.add(str(getattr(face_status, "value", face_status)))
 
