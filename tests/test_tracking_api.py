@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import tracking
-from tracking import Observation, TargetState, Tracker, TrackerConfig, draw_overlay
+from tracking import Observation, TargetState, Tracker, TrackerConfig, TrackingError, draw_overlay
 from tracking.scene2d import HeadSpec, LimbSpec, render_scene
 
 # Scenes of skin-coloured ellipses: no face a detector would find. The paper's mode (fixed cloud,
@@ -58,7 +58,7 @@ def test_observation_is_frozen_plain_data() -> None:
         obs.turn_deg = 1.0  # type: ignore[misc]
     assert obs.right_hand.state is TargetState.TRACKED
     assert isinstance(obs.right_hand.point_px[0], float)
-    with pytest.raises(ValueError, match="unknown hand side 'middle'"):
+    with pytest.raises(TrackingError, match="unknown hand side .middle."):
         obs.hand("middle")
 
 
@@ -104,3 +104,15 @@ def test_benchmark_script_runs(shared_data: Path) -> None:
         timeout=120,
     )
     assert "SOUP.mp4" in result.stdout and "320x240" in result.stdout
+
+
+def test_the_retargeting_core_and_the_states_load_without_opencv() -> None:
+    """The states cross the package boundary as enums; importing them (and the retargeting core
+    that compares them) does not load OpenCV, whose use is kept to the edges."""
+    code = (
+        "import sys; from tracking.observation import TargetState, FaceStatus;"
+        "import retarget.pipeline, retarget.mapping, retarget.config, retarget.run_summary;"
+        "print('cv2' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -21,44 +21,108 @@ This package depends on OpenCV and numpy only; it never imports MuJoCo.
 
 from __future__ import annotations
 
-from tracking.blobs import Blob, BlobMap, Region, grow_region, recognise_blobs
-from tracking.box import EMPTY_BOX, Box
-from tracking.config import BlobConfig, TrackerConfig
-from tracking.exceptions import (
-    ConfigError,
-    FrameError,
-    TrackingError,
-    TracksFormatError,
-    VideoSourceError,
-)
-from tracking.face_detector import FaceConfig, FaceDetection, FaceDetector
-from tracking.features import FaceFeatureTracker, FeatureConfig, FeatureStep
-from tracking.head_motion import HeadMotion, HeadMotionConfig, HeadMotionEstimator
-from tracking.initialisation import InitConfig
-from tracking.observation import (
-    FaceStatus,
-    HandObservation,
-    HeadObservation,
-    Observation,
-    TargetState,
-    TrackerStatus,
-)
-from tracking.overlay import draw_overlay
-from tracking.scene_motion import MotionModelConfig
-from tracking.skin import SKIN_MODES, SkinConfig, skin_mask
-from tracking.skin_model import LearnedSkin, SkinModelConfig
-from tracking.sources import (
-    CameraSource,
-    Frame,
-    ImageFolderSource,
-    VideoFileSource,
-    VideoSource,
-    open_source,
-)
-from tracking.targets import MotionConfig
-from tracking.track_video import track_video
-from tracking.tracker import FrameDebug, Tracker
-from tracking.tracks_csv import TRACKS_HEADER, TrackRow, read_tracks_csv, write_tracks_csv
+import importlib
+from typing import TYPE_CHECKING, Any
+
+# The names below are imported from their modules on first use (PEP 562), so that a light import,
+# e.g. ``from tracking.observation import TargetState`` on the retargeting side, does not load
+# OpenCV through this package's top level.
+_EXPORTS = {
+    "Blob": "tracking.blobs",
+    "BlobConfig": "tracking.config",
+    "BlobMap": "tracking.blobs",
+    "Box": "tracking.box",
+    "CameraSource": "tracking.sources",
+    "ConfigError": "tracking.exceptions",
+    "SideError": "tracking.exceptions",
+    "draw_overlay": "tracking.overlay",
+    "EMPTY_BOX": "tracking.box",
+    "FaceConfig": "tracking.face_detector",
+    "FaceDetection": "tracking.face_detector",
+    "FaceDetector": "tracking.face_detector",
+    "FaceFeatureTracker": "tracking.features",
+    "FaceStatus": "tracking.observation",
+    "FeatureConfig": "tracking.features",
+    "FeatureStep": "tracking.features",
+    "Frame": "tracking.sources",
+    "FrameDebug": "tracking.tracker",
+    "FrameError": "tracking.exceptions",
+    "grow_region": "tracking.blobs",
+    "HandObservation": "tracking.observation",
+    "HeadMotion": "tracking.head_motion",
+    "HeadMotionConfig": "tracking.head_motion",
+    "HeadMotionEstimator": "tracking.head_motion",
+    "HeadObservation": "tracking.observation",
+    "ImageFolderSource": "tracking.sources",
+    "InitConfig": "tracking.initialisation",
+    "LearnedSkin": "tracking.skin_model",
+    "MotionConfig": "tracking.targets",
+    "MotionModelConfig": "tracking.scene_motion",
+    "Observation": "tracking.observation",
+    "open_source": "tracking.sources",
+    "read_tracks_csv": "tracking.tracks_csv",
+    "recognise_blobs": "tracking.blobs",
+    "Region": "tracking.blobs",
+    "skin_mask": "tracking.skin",
+    "SKIN_MODES": "tracking.skin",
+    "SkinConfig": "tracking.skin",
+    "SkinModelConfig": "tracking.skin_model",
+    "TargetState": "tracking.observation",
+    "track_video": "tracking.track_video",
+    "Tracker": "tracking.tracker",
+    "TrackerConfig": "tracking.config",
+    "TrackerStatus": "tracking.observation",
+    "TrackingError": "tracking.exceptions",
+    "TrackRow": "tracking.tracks_csv",
+    "TRACKS_HEADER": "tracking.tracks_csv",
+    "TracksFormatError": "tracking.exceptions",
+    "VideoFileSource": "tracking.sources",
+    "VideoSource": "tracking.sources",
+    "VideoSourceError": "tracking.exceptions",
+    "write_tracks_csv": "tracking.tracks_csv",
+}
+
+if TYPE_CHECKING:
+    from tracking.blobs import Blob, BlobMap, Region, grow_region, recognise_blobs
+    from tracking.box import EMPTY_BOX, Box
+    from tracking.config import BlobConfig, TrackerConfig
+    from tracking.exceptions import (
+        ConfigError,
+        FrameError,
+        SideError,
+        TrackingError,
+        TracksFormatError,
+        VideoSourceError,
+    )
+    from tracking.face_detector import FaceConfig, FaceDetection, FaceDetector
+    from tracking.features import FaceFeatureTracker, FeatureConfig, FeatureStep
+    from tracking.head_motion import HeadMotion, HeadMotionConfig, HeadMotionEstimator
+    from tracking.initialisation import InitConfig
+    from tracking.observation import (
+        FaceStatus,
+        HandObservation,
+        HeadObservation,
+        Observation,
+        TargetState,
+        TrackerStatus,
+    )
+    from tracking.overlay import draw_overlay
+    from tracking.scene_motion import MotionModelConfig
+    from tracking.skin import SKIN_MODES, SkinConfig, skin_mask
+    from tracking.skin_model import LearnedSkin, SkinModelConfig
+    from tracking.sources import (
+        CameraSource,
+        Frame,
+        ImageFolderSource,
+        VideoFileSource,
+        VideoSource,
+        open_source,
+    )
+    from tracking.targets import MotionConfig
+    from tracking.track_video import track_video
+    from tracking.tracker import FrameDebug, Tracker
+    from tracking.tracks_csv import TRACKS_HEADER, TrackRow, read_tracks_csv, write_tracks_csv
+
 
 __all__ = [
     "EMPTY_BOX",
@@ -93,6 +157,7 @@ __all__ = [
     "Observation",
     "Region",
     "SkinConfig",
+    "SideError",
     "SkinModelConfig",
     "TargetState",
     "TrackRow",
@@ -113,3 +178,16 @@ __all__ = [
     "track_video",
     "write_tracks_csv",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'tracking' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

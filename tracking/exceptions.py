@@ -33,6 +33,10 @@ class FrameError(TrackingError):
     """A frame handed to the tracker has the wrong type, dtype, shape or size."""
 
 
+class SideError(TrackingError, ValueError):
+    """A hand side that is neither ``"right"`` nor ``"left"`` (a ValueError too, as before)."""
+
+
 class ConfigError(TrackingError):
     """A tracking setting is out of range or inconsistent with another setting."""
 

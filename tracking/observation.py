@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 from tracking.box import EMPTY_BOX, Box
+from tracking.exceptions import SideError
 
 __all__ = [
     "FaceStatus",
@@ -167,4 +168,4 @@ class Observation:
             return self.right_hand
         if side == "left":
             return self.left_hand
-        raise ValueError(f"unknown hand side {side!r}; valid: ['right', 'left']")
+        raise SideError(f"unknown hand side {side!r}; valid: ['right', 'left']")

@@ -46,6 +46,7 @@ from tracking.association import MatchKind, match_hands
 from tracking.blobs import Blob, BlobMap, Region, grow_region, recognise_blobs, subsample, subsample_factor
 from tracking.box import Box
 from tracking.config import TrackerConfig
+from tracking.exceptions import FrameError
 from tracking.face_detector import FaceDetection, face_centre
 from tracking.face_watch import FaceWatch
 from tracking.features import FaceFeatureTracker, FeatureStep, column_median
@@ -160,8 +161,11 @@ class Tracker:
         Raises:
             FrameError: the frame is not a (H, W, 3) uint8 array, is empty or is too large.
         """
-        frame = check_frame(frame_bgr)
         index = self._frame_index
+        try:
+            frame = check_frame(frame_bgr)
+        except FrameError as err:
+            raise FrameError(f"frame {index}: {err}") from None
         self._frame_index += 1
         height, width = frame.shape[:2]
         if self._size != (width, height):

@@ -52,13 +52,14 @@ import enum
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from retarget.exceptions import ConfigError
 from retarget.resources import load_toml
-from tracking.config import TrackerConfig
 from tracking.exceptions import ConfigError as TrackingConfigError
-from tracking.head_motion import HeadMotionConfig
+
+if TYPE_CHECKING:
+    from tracking.config import TrackerConfig
 
 
 @dataclass(frozen=True)
@@ -247,6 +248,9 @@ class RunConfig:
             ConfigError: malformed TOML, an unknown section or key, or a value of the wrong type or
                 out of range; the message names the file.
         """
+        from tracking.config import TrackerConfig  # the tracker's settings (and OpenCV) only here
+        from tracking.head_motion import HeadMotionConfig
+
         data = load_toml(Path(path))
         sections = {f.name for f in dataclasses.fields(cls)} - {"tracker"}
         tracker_sections = {f.name for f in dataclasses.fields(TrackerConfig)}

@@ -38,6 +38,7 @@ from retarget.avatar import FACE_SKIN_GEOMS, Avatar
 from retarget.camera import SimplifiedCamera, reproject_to_plane
 from retarget.config import CameraConfig, MappingConfig
 from retarget.exceptions import AvatarError
+from tracking.observation import TargetState
 
 logger = logging.getLogger(__name__)
 
@@ -188,7 +189,7 @@ class OperatorMapping:
     def observe(self, obs) -> None:  # noqa: ANN001 - a tracking.Observation
         """Feed one frame's head (if the tracker has one) to the calibration."""
         head = obs.head
-        if head.state.value != "lost":
+        if head.state is not TargetState.LOST:
             self.observe_head(_skin_centre(head), float(head.box.x1 - head.box.x0), float(obs.timestamp_s))
 
     def observe_head(self, face_px: npt.ArrayLike, head_width_px: float, t_s: float) -> None:

@@ -24,11 +24,12 @@ from retarget.filters import GateDecision, OneEuroFilter, OutlierGate
 from retarget.ik import HandIK, HandStatus, IKResult
 from retarget.mapping import OperatorMapping
 from retarget.stats import Reservoir
+from tracking.observation import TargetState
 
 logger = logging.getLogger(__name__)
 
 SIDES = ("right", "left")
-_USABLE_STATES = ("tracked", "occluded", "predicted")
+_USABLE_STATES = frozenset({TargetState.TRACKED, TargetState.OCCLUDED, TargetState.PREDICTED})
 
 
 @dataclass(frozen=True)
@@ -120,7 +121,7 @@ class Pipeline:
         face_px, head_width = obs.head.skin_centre, obs.head.box.width
         for side in SIDES:
             hand = obs.right_hand if side == "right" else obs.left_hand
-            usable = hand.state.value in _USABLE_STATES and all(math.isfinite(v) for v in hand.point_px)
+            usable = hand.state in _USABLE_STATES and all(math.isfinite(v) for v in hand.point_px)
             point, decision = self._gates[side](np.array(hand.point_px) if usable else None, t)
             if point is None or decision is GateDecision.LOST:
                 self._filters[side].reset()
@@ -174,7 +175,7 @@ class Pipeline:
 
     def _head_angles(self, obs, t: float) -> tuple[float, float]:  # noqa: ANN001
         raw = np.array([obs.turn_deg, obs.nick_deg], dtype=np.float64)
-        if not np.all(np.isfinite(raw)) or obs.head.state.value not in _USABLE_STATES:
+        if not np.all(np.isfinite(raw)) or obs.head.state not in _USABLE_STATES:
             raw = np.zeros(2)  # no head: back to centre, smoothly (the filter keeps it continuous)
         turn, nick = self._head_filter(raw, t)
         turn_lo, turn_hi = np.degrees(self._neck["turn"].range)

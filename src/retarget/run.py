@@ -59,6 +59,7 @@ from retarget.run_outputs import AnglesPlotSink, SideBySideSink, TracksSink
 from retarget.run_outputs import avatar_size as default_avatar_size
 from retarget.run_summary import RunStats, run_summary
 from retarget.sinks import AvatarVideoSink, BvhSink, CallbackSink, FbaFileSink, PoseRecorder, output_folder
+from tracking.observation import TargetState
 
 if TYPE_CHECKING:
     from tracking import TrackerConfig, VideoSource
@@ -148,9 +149,11 @@ def run(
     Raises:
         RetargetError: the source cannot be opened or has no frames, no person was found in any
             frame (nothing is written then), ``max_frames`` < 1, or the output folder cannot be
-            written. Tracking errors are re-raised as RetargetError.
+            written.
+        TrackingError: as the tracker raises it (e.g. :class:`tracking.VideoSourceError`: the
+            source cannot be opened or read; :class:`tracking.FrameError`: a bad frame).
     """
-    from tracking import Tracker, TrackingError, VideoSource, draw_overlay, open_source
+    from tracking import Tracker, VideoSource, draw_overlay, open_source
 
     if max_frames is not None and max_frames < 1:
         raise RetargetError(f"max_frames must be at least 1 (or None for every frame); got {max_frames}")
@@ -162,10 +165,7 @@ def run(
     with ExitStack() as stack:
         stack.callback(behaviours.close)  # stops a microphone
         out = output_folder(stack, out_dir)
-        try:
-            src = source if isinstance(source, VideoSource) else open_source(source)
-        except TrackingError as err:
-            raise RetargetError(str(err)) from err
+        src = source if isinstance(source, VideoSource) else open_source(source)
         stack.enter_context(src)
         calibration = None if live or given else _calibrate(source, config, avatar, max_frames)  # type: ignore[arg-type]
         fps = float(src.fps)
@@ -266,7 +266,6 @@ def _frames(
 ) -> Iterator[LoopFrame]:
     """The frame source of a run: decode, track, map and solve, mix the behaviours, simulate."""
     from retarget.net.frame import FbaFrame
-    from tracking import TrackingError
 
     fmap = fba_map(avatar)
     frames_iter = iter(src)
@@ -277,13 +276,8 @@ def _frames(
             frame = next(frames_iter)
         except StopIteration:
             return
-        except TrackingError as err:
-            raise RetargetError(str(err)) from err
         t1 = time.perf_counter()
-        try:
-            obs = tracker.process(frame.image, frame.timestamp_s)
-        except TrackingError as err:
-            raise RetargetError(f"frame {frame.index}: {err}") from err
+        obs = tracker.process(frame.image, frame.timestamp_s)  # a bad frame: FrameError, with its index
         t2 = time.perf_counter()
         pose = pipeline.process(obs)  # times its own stages (map_filter, ik, head)
         t_mix = time.perf_counter()
@@ -404,7 +398,7 @@ class BehaviourLayers:
     def mix(self, pose: PoseFrame, obs) -> npt.NDArray[np.float64]:  # noqa: ANN001 - an Observation
         """The final pose of one frame."""
         parts = {f"{side}_arm" for side in ("right", "left") if pose.targets[side] is not None}
-        if obs.head.state.value != "lost":
+        if obs.head.state is not TargetState.LOST:
             parts.add("head")
         faps = None
         if self._live_mouth is not None:
@@ -453,25 +447,22 @@ def _calibrate(source: str | Path, config: RunConfig, avatar: Avatar, max_frames
     Returns the calibrated :class:`retarget.mapping.OperatorMapping`, or ``None`` if no head was seen.
     """
     from retarget.mapping import OperatorMapping
-    from tracking import Tracker, TrackingError, open_source
+    from tracking import Tracker, open_source
 
     mapping = None
-    try:
-        with open_source(source) as src:
-            fps = float(src.fps)
-            limit = int(np.ceil(config.mapping.calibration_s * fps))
-            if max_frames is not None:
-                limit = min(limit, max_frames)
-            tracker = Tracker(tracker_config(config))
-            for frame in src:
-                if frame.index >= limit:
-                    break
-                if mapping is None:
-                    height, width = frame.image.shape[:2]
-                    mapping = OperatorMapping(avatar, config.camera, config.mapping, (width, height))
-                mapping.observe(tracker.process(frame.image, frame.timestamp_s))
-    except TrackingError as err:
-        raise RetargetError(str(err)) from err
+    with open_source(source) as src:
+        fps = float(src.fps)
+        limit = int(np.ceil(config.mapping.calibration_s * fps))
+        if max_frames is not None:
+            limit = min(limit, max_frames)
+        tracker = Tracker(tracker_config(config))
+        for frame in src:
+            if frame.index >= limit:
+                break
+            if mapping is None:
+                height, width = frame.image.shape[:2]
+                mapping = OperatorMapping(avatar, config.camera, config.mapping, (width, height))
+            mapping.observe(tracker.process(frame.image, frame.timestamp_s))
     if mapping is None:
         return None
     mapping.force_calibration()

@@ -14,6 +14,7 @@ from retarget.frame_loop import LoopOutcome
 from retarget.physics import SIDES
 from retarget.pipeline import Pipeline
 from retarget.stats import Counter, Reservoir, Tally
+from tracking.observation import TargetState
 
 #: The timed stages of a run's frame source (the pipeline times its own; the sinks are timed by
 #: the frame loop).
@@ -41,10 +42,10 @@ class RunStats:
     def observe(self, obs: Any) -> None:  # noqa: ANN401 - a tracking.Observation
         """Count one frame's observation."""
         for side in SIDES:
-            state = getattr(obs, f"{side}_hand").state.value
-            self.hand_known[side].add(state != "lost")
-            self.hand_tracked[side].add(state == "tracked")
-        self.head_found.add(obs.head.state.value != "lost")
+            state = obs.hand(side).state
+            self.hand_known[side].add(state is not TargetState.LOST)
+            self.hand_tracked[side].add(state is TargetState.TRACKED)
+        self.head_found.add(obs.head.state is not TargetState.LOST)
         face_status = getattr(obs, "face_status", None)  # replayed observations may have none
         if face_status is not None:
             self.face_status.add(str(getattr(face_status, "value", face_status)))

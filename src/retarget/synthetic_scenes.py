@@ -32,6 +32,7 @@ from retarget.avatar import Avatar, load_avatar
 from retarget.keyframes import Keyframe
 from retarget.resources import avatar_model_dir
 from retarget.synthetic import DEFAULT_SCRIPT, SyntheticClip, render_synthetic_operator
+from tracking.observation import TargetState
 
 __all__ = ["CONDITIONS", "SCENE_SCRIPT", "SceneCondition", "build_scene_avatar", "render_scene"]
 
@@ -317,10 +318,10 @@ def score_scene(name: str, observations: Sequence, ground_truth: str | Path) -> 
             if area >= MIN_VISIBLE_PX:
                 in_view += 1
                 reported += int(hand.is_known)
-                if hand.state.value == "tracked":
+                if hand.state is TargetState.TRACKED:
                     gx, gy = cell(row, f"{side}_hand_x"), cell(row, f"{side}_hand_y")
                     errors.append(math.dist(hand.point_px, (gx, gy)))
-            elif area < HIDDEN_PX and hand.state.value == "tracked":
+            elif area < HIDDEN_PX and hand.state is TargetState.TRACKED:
                 ghost += 1
         median[side] = float(np.median(errors)) if errors else math.nan
         coverage[side] = reported / in_view if in_view else math.nan
