@@ -266,9 +266,8 @@ def _main_ab(args: argparse.Namespace) -> int:
             )
             return 2
         print(f"# A/B in lockstep: tracking at {args.baseline} (baseline) then the working tree, same frames")
-        print(
-            f"{'clip':28s} {'frames':>6s} | {'baseline med p90 mean':>21s} | {'current med p90 mean':>21s} | ratio med p90 mean"
-        )
+        columns = f"{'baseline med p90 mean':>21s} | {'current med p90 mean':>21s}"
+        print(f"{'clip':28s} {'frames':>6s} | {columns} | ratio med p90 mean")
         for name in args.clips:
             path = Path(name) if Path(name).is_absolute() else args.data / name
             for label in args.sizes:
