@@ -1,4 +1,5 @@
-"""Shared fixtures: the real data in ../shared/data (skipped with a reason when absent)."""
+"""Shared fixtures: the real data in ../shared/data (skipped with a reason when absent), and the
+synthetic operator clip, rendered once per session."""
 
 from __future__ import annotations
 
@@ -28,3 +29,12 @@ def mpeg4_reference() -> Path:
     if not SHARED_REFERENCE.is_dir():
         pytest.skip(f"MPEG-4 reference tables not found at {SHARED_REFERENCE}")
     return SHARED_REFERENCE
+
+
+@pytest.fixture(scope="session")
+def synthetic_clip(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201 - a SyntheticClip
+    """The synthetic operator clip and its ground truth (``render_synthetic_operator``'s defaults),
+    rendered once for every test that uses it (it takes ~10 s)."""
+    from retarget.synthetic import render_synthetic_operator
+
+    return render_synthetic_operator(tmp_path_factory.mktemp("synthetic_operator"))

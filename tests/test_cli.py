@@ -1,7 +1,10 @@
-"""The command line, run as a user runs it: a subprocess, checked for one clear error line."""
+"""The command line, checked for one clear error line: ``cli.main`` in-process (as fast as a library
+call), and the installed entry point once as a subprocess."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import re
 import subprocess
@@ -15,13 +18,24 @@ from retarget import cli
 ENV = {**os.environ, "MUJOCO_GL": "egl"}
 
 
-def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+def run(*args: str) -> subprocess.CompletedProcess:
+    """``retarget ARGS`` in this process: its exit code, stdout and stderr."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = cli.main(list(args))
+        except SystemExit as exit_:  # argparse's errors and --help
+            code = exit_.code if isinstance(exit_.code, int) else 1
+    return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
+
+
+def run_process(*args: str) -> subprocess.CompletedProcess:
+    """``python -m retarget ARGS`` as a user runs it."""
     return subprocess.run(
         [sys.executable, "-m", "retarget", *args],
         capture_output=True,
         text=True,
         env=ENV,
-        cwd=cwd,
         timeout=300,
         check=False,
     )
@@ -37,13 +51,14 @@ def assert_one_line_error(result: subprocess.CompletedProcess, pattern: str) -> 
 
 
 def test_help_lists_the_subcommands():
-    result = run("--help")
+    result = run_process("--help")
     assert result.returncode == 0
     for command in ("play", "inspect", "demo"):
         assert command in result.stdout
 
 
 def test_unknown_subcommand():
+    assert_one_line_error(run_process("dance"), r"invalid choice: 'dance'")
     assert_one_line_error(run("dance"), r"invalid choice: 'dance'")
 
 
@@ -118,24 +133,6 @@ def test_ambiguous_vreng_file_gets_a_hint(tmp_path, shared_data):
     )
     assert result.returncode == 0
     assert "--source-unit 'deg*555.6'" in result.stdout
-
-
-def test_demo_runs_the_pipeline_and_scores_it(tmp_path):
-    result = run("demo", "--out", str(tmp_path / "demo"))
-    assert result.returncode == 0, result.stderr
-    for name in (
-        "animation.bap",
-        "animation.fap",
-        "animation.bvh",
-        "tracks.csv",
-        "avatar.mp4",
-        "side_by_side.mp4",
-        "angles.png",
-        "summary.json",
-    ):
-        assert (tmp_path / "demo" / name).stat().st_size > 100, name
-    assert (tmp_path / "demo" / "input" / "ground_truth.csv").is_file()
-    assert "right hand position" in result.stdout and "head turn" in result.stdout
 
 
 @pytest.mark.parametrize("size", ["640", "axb"])

@@ -20,7 +20,7 @@ from retarget.config import RunConfig
 from retarget.fba import read_bap, read_fap
 from retarget.fba.conversion import animation_to_poses
 from retarget.run import OUTPUTS, run, tracker_config
-from retarget.synthetic import render_synthetic_operator, synthetic_camera_config
+from retarget.synthetic import synthetic_camera_config
 from tracking import HeadMotionConfig
 
 HAND_TOLERANCE_M = 0.03
@@ -35,9 +35,9 @@ def avatar():
 
 
 @pytest.fixture(scope="module")
-def synthetic_run(tmp_path_factory, avatar):
+def synthetic_run(tmp_path_factory, avatar, synthetic_clip):
     folder = tmp_path_factory.mktemp("synthetic_run")
-    clip = render_synthetic_operator(folder / "input", avatar=avatar)
+    clip = synthetic_clip
     config = RunConfig(camera=synthetic_camera_config(avatar))
     result = run(clip.video, folder / "out", config=config, keep_frames=True)
     with open(clip.ground_truth, newline="") as f:
@@ -424,3 +424,15 @@ def test_max_frames_below_one_is_refused(tmp_path, shared_data):
     with pytest.raises(RetargetError, match="max_frames must be at least 1"):
         run(shared_data / "video/SOUP.mp4", tmp_path / "out", max_frames=0)
     assert not (tmp_path / "out").exists()
+
+
+def test_demo_scores_the_run_against_the_ground_truth(tmp_path, synthetic_clip):
+    """`retarget demo`'s scoring on the session's synthetic clip (no render: test_run renders it)."""
+    from retarget.demo import run_demo
+
+    report = run_demo(tmp_path, clip=synthetic_clip, render=False)
+    for side in ("right", "left"):
+        median, p90 = report.hand_error_cm[side]
+        assert 0 < median <= p90 < 100, (side, median, p90)
+    assert report.turn_error_deg[0] < HEAD_TOLERANCE_DEG and report.nick_error_deg[0] < HEAD_TOLERANCE_DEG
+    assert (tmp_path / "summary.json").is_file() and not (tmp_path / "avatar.mp4").exists()

@@ -15,7 +15,6 @@ from retarget.camera import project
 from retarget.synthetic import (
     GROUND_TRUTH_HEADER,
     operator_projection,
-    render_synthetic_operator,
     script_poses,
 )
 
@@ -29,8 +28,8 @@ def avatar():
 
 
 @pytest.fixture(scope="module")
-def clip(tmp_path_factory):
-    return render_synthetic_operator(tmp_path_factory.mktemp("synthetic"))
+def clip(synthetic_clip):
+    return synthetic_clip
 
 
 def test_projection_matches_the_rendered_silhouettes(avatar):

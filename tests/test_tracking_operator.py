@@ -22,7 +22,6 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from retarget.synthetic import render_synthetic_operator
 from tracking import Observation, TargetState, Tracker, TrackerStatus, VideoFileSource, draw_overlay
 
 HAND_MEDIAN_PX = 3.0  # hand point vs. the visible hand's centroid, TRACKED frames
@@ -72,8 +71,8 @@ def _cell(value: str) -> float:
 
 
 @pytest.fixture(scope="module")
-def operator(tmp_path_factory: pytest.TempPathFactory) -> OperatorRun:
-    clip = render_synthetic_operator(tmp_path_factory.mktemp("operator"))
+def operator(synthetic_clip) -> OperatorRun:  # noqa: ANN001 - the session's SyntheticClip
+    clip = synthetic_clip
     with clip.ground_truth.open(newline="") as fh:
         rows = list(csv.DictReader(fh))
     tracker = Tracker()

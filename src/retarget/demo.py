@@ -47,14 +47,22 @@ def _stats(values: list[float]) -> tuple[float, float]:
 
 
 def run_demo(
-    out_dir: str | Path, *, progress: Callable[[str], None] | None = None, render: bool = True
+    out_dir: str | Path,
+    *,
+    progress: Callable[[str], None] | None = None,
+    render: bool = True,
+    clip: SyntheticClip | None = None,
 ) -> DemoReport:
-    """Make the synthetic clip in ``out_dir/input``, run the pipeline into ``out_dir``, score it."""
+    """Make the synthetic clip in ``out_dir/input``, run the pipeline into ``out_dir``, score it.
+
+    ``clip``: a synthetic operator clip already rendered (its defaults) to use instead.
+    """
     out = Path(out_dir)
     avatar = load_avatar()
     say = progress or (lambda _line: None)
-    say("rendering the synthetic operator clip ...")
-    clip = render_synthetic_operator(out / "input", avatar=avatar)
+    if clip is None:
+        say("rendering the synthetic operator clip ...")
+        clip = render_synthetic_operator(out / "input", avatar=avatar)
     say(f"running the pipeline on {clip.video} ({clip.frames} frames) ...")
     config = RunConfig(camera=synthetic_camera_config(avatar))
     result = run(clip.video, out, config=config, avatar=avatar, render=render, keep_frames=True)
