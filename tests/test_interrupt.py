@@ -210,7 +210,8 @@ def test_a_live_run_on_a_paced_camera_stopped_by_a_signal_keeps_every_output(tmp
 
 
 def test_an_error_midway_keeps_the_frames_made_and_says_why(tmp_path, small_clip, capsys):
-    """An image folder whose 131st image has another size: the source fails at frame 130."""
+    """An image folder whose 131st image has another size: the source fails at frame 130 (and the
+    summary names the error by its own type)."""
     images = tmp_path / "images"
     images.mkdir()
     capture = cv2.VideoCapture(str(small_clip))
@@ -225,7 +226,7 @@ def test_an_error_midway_keeps_the_frames_made_and_says_why(tmp_path, small_clip
     err = captured.err.strip().splitlines()
     assert len(err) == 1 and "f130.png" in err[0] and "all images of a sequence must have one size" in err[0]
     assert "kept 130 frames" in captured.out
-    _assert_kept(out, "RetargetError", at_least=130)
+    _assert_kept(out, "VideoSourceError", at_least=130)
 
 
 def _rss_kb() -> int:

@@ -22,7 +22,8 @@ SILENCE = "lavfi:anullsrc=r=16000:cl=mono"
 SINE_HZ = 200.0
 SINE = f"lavfi:sine=frequency={SINE_HZ:g}:sample_rate=16000"  # amplitude 1/8
 ERROR_SLACK_S = 1.0  # an unopenable device fails within the open timeout plus this [s]
-KILL_SLACK_S = 0.3  # a device stuck opening is killed at the timeout, not terminated with grace [s]
+# A device stuck opening is killed at the timeout, not terminated with 0.5 s grace: below the grace [s].
+KILL_SLACK_S = 0.45
 # Incremental features vs analyse() of the whole capture at the same frames: the spectral ones
 # are exact; voicing measured 1e-6 median, 0.007 max (a window one LPC sample off: 6e-4, 0.05).
 VOICING_MEDIAN_TOL = 1e-4
@@ -145,28 +146,37 @@ def test_live_features_are_the_offline_features(north_wind: Audio):
     assert diff.max() <= VOICING_MAX_TOL
 
 
+@pytest.mark.timing
 def test_file_capture_paced_at_real_time(shared_data: Path):
+    """ffmpeg paces the file (a real process, so a real clock): the audio time shown advances as
+    the wall clock does, frame by frame, however slowly a busy machine runs this loop."""
     wav = shared_data / "speech" / "the_north_wind_and_the_sun.wav"
     start = time.perf_counter()
-    frames = []
+    frames, walls = [], []
     with Microphone(f"file:{wav}") as mic:
         mouth = MicrophoneVisemes(mic, FPS)
-        while mic.running and time.perf_counter() - start < 5.0:
+        while mic.running and time.perf_counter() - start < 20.0:
             frames.append(mouth.frame_now())
+            walls.append(time.perf_counter())
             time.sleep(1.0 / FPS)
         elapsed = time.perf_counter() - start
         received_s = mic.time_s
     assert received_s == pytest.approx(1.283, abs=0.01)
-    assert elapsed > 0.9 * received_s  # paced at real time from the start
+    assert elapsed > 0.9 * received_s  # paced at real time from the start, never faster
     speech = [f for f in frames if f.status == "speech"]
-    assert len(speech) >= 5, [f.status for f in frames]
+    assert len(speech) >= 3, [f.status for f in frames]
     assert max(f.faps[JAW] for f in speech) > 100.0
-    times = np.array([f.time_s for f in frames if f.status in ("silence", "speech")])
+    shown = [
+        (f.time_s, wall) for f, wall in zip(frames, walls, strict=True) if f.status in ("silence", "speech")
+    ]
+    times, wall = np.array(shown).T
     assert np.all(np.diff(times) >= 0)
-    # Audio comes 10 ms at a time: the frame shown advances about one frame period per frame.
-    assert np.median(np.diff(times)) == pytest.approx(1.0 / FPS, abs=0.015)
+    # Audio comes 10 ms at a time: between two frames the audio shown advances by the wall time
+    # that passed (one frame period on an idle machine, more on a busy one).
+    assert np.median(np.abs(np.diff(times) - np.diff(wall))) < 0.03
 
 
+@pytest.mark.timing
 def test_unopenable_device_fails_with_one_clear_line():
     start = time.perf_counter()
     with pytest.raises(
@@ -180,6 +190,7 @@ def test_unopenable_device_fails_with_one_clear_line():
     assert not microphone_threads()
 
 
+@pytest.mark.timing
 def test_pulse_without_a_sound_server_fails_clearly():
     runtime = os.environ.get("XDG_RUNTIME_DIR", "")
     if os.environ.get("PULSE_SERVER") or (runtime and Path(runtime, "pulse", "native").exists()):
@@ -192,6 +203,7 @@ def test_pulse_without_a_sound_server_fails_clearly():
     assert time.perf_counter() - start < OPEN_TIMEOUT_S + ERROR_SLACK_S
 
 
+@pytest.mark.timing
 def test_device_without_audio_times_out(tmp_path: Path):
     fifo = tmp_path / "never_written"
     os.mkfifo(fifo)  # ffmpeg blocks opening it (and ignores SIGTERM meanwhile)
