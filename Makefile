@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test lint bench clean web
+.PHONY: demo test test-fast lint bench clean web
 
 # The browser client (web/: three.js from npm, bundled by esbuild) is built into the package, so
 # the wheel carries it. Without npm the Python side works as before: `/` serves a small page that
@@ -33,6 +33,11 @@ demo: $(STAMP) web
 
 test: $(STAMP) web
 	$(BIN)/python -m pytest -q
+
+# The developer's quick loop: everything but the long sweeps (the `slow` marker); make test and CI
+# run those too.
+test-fast: $(STAMP) web
+	$(BIN)/python -m pytest -q -m "not slow"
 
 ifdef NPM
 web: $(WEB_BUILT)

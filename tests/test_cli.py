@@ -3,51 +3,14 @@ call), and the installed entry point once as a subprocess."""
 
 from __future__ import annotations
 
-import contextlib
-import io
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from cli_helpers import assert_one_line_error, run_process
+from cli_helpers import run_cli as run
 
 from retarget import cli
-
-ENV = {**os.environ, "MUJOCO_GL": "egl"}
-
-
-def run(*args: str) -> subprocess.CompletedProcess:
-    """``retarget ARGS`` in this process: its exit code, stdout and stderr."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = cli.main(list(args))
-        except SystemExit as exit_:  # argparse's errors and --help
-            code = exit_.code if isinstance(exit_.code, int) else 1
-    return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
-
-
-def run_process(*args: str) -> subprocess.CompletedProcess:
-    """``python -m retarget ARGS`` as a user runs it."""
-    return subprocess.run(
-        [sys.executable, "-m", "retarget", *args],
-        capture_output=True,
-        text=True,
-        env=ENV,
-        timeout=300,
-        check=False,
-    )
-
-
-def assert_one_line_error(result: subprocess.CompletedProcess, pattern: str) -> None:
-    assert result.returncode != 0
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("retarget") and ": error: " in lines[0]
-    assert re.search(pattern, lines[0]), lines[0]
 
 
 def test_help_lists_the_subcommands():

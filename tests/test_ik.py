@@ -14,7 +14,8 @@ from retarget.ik import HandIK, HandStatus, IKSettings
 from retarget.ik.model import ARM_GEOMS, BODY_GEOMS
 from retarget.ik.seeds import arm_seeds
 
-N_RANDOM_TARGETS = 10_000
+N_RANDOM_TARGETS_DEFAULT = 1_000  # a seeded share for the quick loop (make test-fast)
+N_RANDOM_TARGETS_SLOW = 10_000
 N_FK_TARGETS = 300
 FK_TOLERANCE_M = 2e-3
 LIMIT_SLACK = 1e-6  # [rad]: the QP solver's feasibility tolerance (observed 7e-8)
@@ -65,12 +66,21 @@ def _random_fk_targets(ik: HandIK, rng: np.random.Generator, n: int):
 
 def test_joint_limits_hold_and_no_penetration_over_random_targets(ik):
     """Reachable, unreachable and inside-the-body targets: limits and the body are respected."""
-    rng = np.random.default_rng(2024)
+    _check_random_targets(ik, N_RANDOM_TARGETS_DEFAULT, seed=7)
+
+
+@pytest.mark.slow
+def test_joint_limits_hold_and_no_penetration_over_ten_thousand_random_targets(ik):
+    _check_random_targets(ik, N_RANDOM_TARGETS_SLOW, seed=2024)
+
+
+def _check_random_targets(ik: HandIK, n: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
     lo, hi = ik.arms.model.jnt_range[:, 0], ik.arms.model.jnt_range[:, 1]
     worst_violation = 0.0
     worst_distance = np.inf
     statuses = set()
-    for k in range(N_RANDOM_TARGETS):
+    for k in range(n):
         if k % 3 == 0:  # anywhere around the body, often out of reach or inside the torso
             targets = {s: ik.shoulder_position(s) + rng.uniform(-1.0, 1.0, 3) for s in SIDES}
         else:  # near the previous hand position, as in tracking

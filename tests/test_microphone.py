@@ -417,20 +417,13 @@ def test_live_run_moves_the_lips_from_a_paced_capture_and_stops_it(tmp_path, sha
 
 
 def test_microphone_option_errors_are_one_line(tmp_path):
-    import subprocess
-    import sys
+    from cli_helpers import assert_one_line_error, run_cli
 
-    def cli(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run(
-            [sys.executable, "-m", "retarget", *args], capture_output=True, text=True, timeout=60, check=False
-        )
-
-    result = cli("run", str(tmp_path / "clip.mp4"), "--microphone", "--out", str(tmp_path / "o"))
-    assert result.returncode != 0 and result.stderr.count("\n") == 1, result.stderr
-    assert "--microphone needs --camera" in result.stderr
-    result = cli("run", "--camera", "0", "--microphone", "oss:/dev/nonexistent", "--out", str(tmp_path / "o"))
-    assert result.returncode != 0 and result.stderr.count("\n") == 1, result.stderr
-    assert "microphone" in result.stderr and "oss:/dev/nonexistent" in result.stderr
+    result = run_cli("run", str(tmp_path / "clip.mp4"), "--microphone", "--out", str(tmp_path / "o"))
+    assert_one_line_error(result, "--microphone needs --camera")
+    out = str(tmp_path / "o")
+    result = run_cli("run", "--camera", "0", "--microphone", "oss:/dev/nonexistent", "--out", out)
+    assert_one_line_error(result, "microphone.*oss:/dev/nonexistent")
 
 
 def test_threshold_before_any_audio_is_that_of_the_known_floor():

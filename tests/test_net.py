@@ -28,8 +28,9 @@ from retarget.net.udp import MAX_FORWARD_JUMP, FbaReceiver, FbaSender, StreamErr
 LOOPBACK = "127.0.0.1"
 POLL_S = 0.05
 WAIT_S = 5.0  # longest wait for datagrams on loopback [s]
-#: Memory growth allowed over a long run of the receiver [bytes].
-MEMORY_BOUND_BYTES = 200_000
+#: Memory growth allowed while the receiver takes 1,000 more packets [bytes]: measured 21-22 kB (the
+#: same over 1,000 and 2,000 packets: fixed, not per packet); a leak of 80 bytes a packet exceeds it.
+MEMORY_BOUND_BYTES = 100_000
 ANGLE_TOL_DEG = 1e-6
 
 
@@ -513,32 +514,33 @@ def test_memory_bounded_over_long_run() -> None:
     bap, fap = _synthetic(50)
     frames = list(frames_from_animations(bap, fap))
     rng = random.Random(3)
+    encoder = FbaEncoder(intra_interval=10, stream_id=5)
+    bursts = []  # random frames, 10 % lost and 5 % truncated; encoded before memory is traced
+    for _ in range(20):
+        packets = [encoder.encode(frames[rng.randrange(50)]) for _ in range(100)]
+        bursts.append([p if rng.random() > 0.05 else p[:9] for p in packets if rng.random() >= 0.1])
     with (
         FbaReceiver(LOOPBACK, 0, buffer_frames=8, max_delay_s=0.0) as receiver,
         socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock,
     ):
-        seq_encoder = FbaEncoder(intra_interval=10, stream_id=5)
 
-        def burst(n: int) -> None:
-            for _ in range(n):
-                packet = seq_encoder.encode(frames[rng.randrange(50)])
-                if rng.random() < 0.1:
-                    continue
-                sock.sendto(packet if rng.random() > 0.05 else packet[:9], (LOOPBACK, receiver.port))
+        def send(burst: list[bytes]) -> None:
+            for packet in burst:
+                sock.sendto(packet, (LOOPBACK, receiver.port))
             receiver.poll(0.0)
 
-        for _ in range(20):
-            burst(100)
+        for burst in bursts[:10]:
+            send(burst)
         tracemalloc.start()
         before = tracemalloc.take_snapshot()
         decoded_before = receiver.stats.decoded
-        for _ in range(60):
-            burst(100)
+        for burst in bursts[10:]:  # 1,000 packets (decoding under tracemalloc is slow: 6 s)
+            send(burst)
         after = tracemalloc.take_snapshot()
         tracemalloc.stop()
         growth = sum(s.size_diff for s in after.compare_to(before, "filename"))
         assert len(receiver._slots) == 8
-        assert receiver.stats.received > 7_000 and receiver.stats.decoded > decoded_before
+        assert receiver.stats.received > 1_500 and receiver.stats.decoded > decoded_before
         assert growth < MEMORY_BOUND_BYTES
 
 

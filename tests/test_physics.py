@@ -193,15 +193,20 @@ def test_a_released_arm_swings_as_a_physical_pendulum(avatar, design, pivot):
 # ------------------------------------------------------------------------------ contacts
 
 
-def _hand_body_distance(model: mujoco.MjModel, data: mujoco.MjData) -> float:
-    """Smallest signed distance [m] of a hand geom from the torso, neck or head (< 0: inside)."""
-    fromto = np.zeros(6)
-    return min(
-        mujoco.mj_geomDistance(model, data, model.geom(f"{s}_{h}").id, model.geom(b).id, 0.05, fromto)
+def _hand_body_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:
+    """The (hand geom, body geom) id pairs: each hand geom with the torso, neck and head."""
+    return [
+        (model.geom(f"{s}_{h}").id, model.geom(b).id)
         for s in ("r", "l")
         for h in HAND_GEOMS
         for b in BODY_GEOMS
-    )
+    ]
+
+
+def _hand_body_distance(model: mujoco.MjModel, data: mujoco.MjData, pairs: list[tuple[int, int]]) -> float:
+    """Smallest signed distance [m] of a hand geom from the torso, neck or head (< 0: inside)."""
+    fromto = np.zeros(6)
+    return min(mujoco.mj_geomDistance(model, data, hand, body, 0.05, fromto) for hand, body in pairs)
 
 
 def _random_targets(avatar, n: int, seed: int) -> dict[str, float]:
@@ -221,6 +226,7 @@ def _random_targets(avatar, n: int, seed: int) -> dict[str, float]:
     stage.step(ready)
     reference = mujoco.MjData(model)
     shown = mujoco.MjData(model)
+    pairs = _hand_body_pairs(model)
     rng = np.random.default_rng(seed)
     worst = {"end": np.inf, "any_frame": np.inf, "reference": np.inf, "inside": 0}
     for k in range(n):
@@ -229,7 +235,7 @@ def _random_targets(avatar, n: int, seed: int) -> dict[str, float]:
             q[index] = rng.uniform(lo, hi)
             reference.qpos[:] = q
             mujoco.mj_kinematics(model, reference)
-            ref_distance = _hand_body_distance(model, reference)
+            ref_distance = _hand_body_distance(model, reference, pairs)
             if k % 2 == 0 or ref_distance < 0.0:
                 break
         worst["inside"] += ref_distance < 0.0
@@ -237,7 +243,7 @@ def _random_targets(avatar, n: int, seed: int) -> dict[str, float]:
         for _ in range(FRAMES_PER_TARGET):
             shown.qpos[:] = stage.step(q).qpos
             mujoco.mj_kinematics(model, shown)
-            distance = _hand_body_distance(model, shown)
+            distance = _hand_body_distance(model, shown, pairs)
             worst["any_frame"] = min(worst["any_frame"], distance)
         worst["end"] = min(worst["end"], distance)
     return worst

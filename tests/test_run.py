@@ -8,12 +8,12 @@ import dataclasses
 import json
 import stat
 import subprocess
-import sys
 
 import cv2
 import imageio_ffmpeg
 import numpy as np
 import pytest
+from cli_helpers import assert_one_line_error, run_cli
 
 from retarget.avatar import HAND_POINT_SITES, load_avatar
 from retarget.config import RunConfig
@@ -26,7 +26,6 @@ from tracking import HeadMotionConfig
 HAND_TOLERANCE_M = 0.03
 HEAD_TOLERANCE_DEG = 5.0
 BAP_CORRELATION = 0.8
-ENV = {"MUJOCO_GL": "egl", "PATH": "/usr/bin:/bin"}
 
 
 @pytest.fixture(scope="module")
@@ -253,52 +252,33 @@ def test_real_clip_hands_move_in_the_image_plane_like_the_recording(comprendpas_
             assert np.corrcoef(ref[:, axis], ours[:, axis])[0, 1] >= 0.85, (side, axis)
 
 
-def _cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "retarget", *args],
-        capture_output=True,
-        text=True,
-        env=ENV,
-        timeout=300,
-        check=False,
-    )
-
-
-def _one_line_error(result, pattern):
-    import re
-
-    assert result.returncode != 0
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
-    assert re.search(pattern, lines[0]), lines[0]
-
-
 def test_bad_inputs_give_one_clear_line(tmp_path, shared_data):
     out = str(tmp_path / "out")
-    _one_line_error(_cli("run", str(tmp_path / "missing.mp4"), "--out", out), r"no such file")
+    assert_one_line_error(run_cli("run", str(tmp_path / "missing.mp4"), "--out", out), r"no such file")
     text = tmp_path / "notes.mp4"
     text.write_text("not a video\n")
-    _one_line_error(_cli("run", str(text), "--out", out), r"not a video")
+    assert_one_line_error(run_cli("run", str(text), "--out", out), r"not a video")
     empty = tmp_path / "empty.mp4"
     empty.write_bytes(b"")
-    _one_line_error(_cli("run", str(empty), "--out", out), r"empty\.mp4")
-    _one_line_error(_cli("run", "--camera", "57", "--out", out), r"camera 57")
-    _one_line_error(_cli("run", str(shared_data / "video/no_face.mp4"), "--out", out), r"no person found")
+    assert_one_line_error(run_cli("run", str(empty), "--out", out), r"empty\.mp4")
+    assert_one_line_error(run_cli("run", "--camera", "57", "--out", out), r"camera 57")
+    no_face = str(shared_data / "video/no_face.mp4")
+    assert_one_line_error(run_cli("run", no_face, "--out", out), r"no person found")
     blocker = tmp_path / "blocker"
     blocker.write_text("")
-    _one_line_error(
-        _cli("run", str(shared_data / "video/comprendpas.mpg"), "--out", str(blocker / "x")),
+    assert_one_line_error(
+        run_cli("run", str(shared_data / "video/comprendpas.mpg"), "--out", str(blocker / "x")),
         r"cannot write to the output folder",
     )
     bad = tmp_path / "bad.toml"
     bad.write_text("[camera]\ntilt_down_degrees = 30\n")
-    _one_line_error(
-        _cli("run", str(shared_data / "video/comprendpas.mpg"), "--config", str(bad)),
+    assert_one_line_error(
+        run_cli("run", str(shared_data / "video/comprendpas.mpg"), "--config", str(bad)),
         r"unknown key\(s\) \['tilt_down_degrees'\] in \[camera\]",
     )
     bad.write_text("[camera\n")
-    _one_line_error(
-        _cli("run", str(shared_data / "video/comprendpas.mpg"), "--config", str(bad)), r"malformed TOML"
+    assert_one_line_error(
+        run_cli("run", str(shared_data / "video/comprendpas.mpg"), "--config", str(bad)), r"malformed TOML"
     )
     assert not (tmp_path / "out" / "summary.json").exists()
 

@@ -44,7 +44,7 @@ def test_bench_ik_prints_its_table():
 
 
 def test_bench_bandwidth_prints_its_table(shared_data):
-    result = run_script("bench_bandwidth.py", "--vreng-clips", "1")
+    result = run_script("bench_bandwidth.py", "--vreng-clips", "1", "--max-frames", "20")
     assert result.returncode == 0, result.stderr
     assert "kbit/s" in result.stdout
 

@@ -312,7 +312,12 @@ def check_video_path(path: str | Path) -> Path:
 
 
 def transcode_h264(
-    source: str | Path, out: str | Path, *, crf: int = 23, size: tuple[int, int] | None = None
+    source: str | Path,
+    out: str | Path,
+    *,
+    crf: int = 23,
+    size: tuple[int, int] | None = None,
+    max_frames: int | None = None,
 ) -> Path:
     """Re-encode a video as H.264 (libx264, yuv420p, no audio) with imageio-ffmpeg's ffmpeg.
 
@@ -321,6 +326,7 @@ def transcode_h264(
         out: the ``.mp4`` to write.
         crf: libx264's constant rate factor (23: its default quality).
         size: (width, height) to scale to [px], or None to keep the source's.
+        max_frames: encode only the first N frames (None: all).
 
     Raises:
         RenderError: ffmpeg failed or took more than 5 minutes.
@@ -330,6 +336,8 @@ def transcode_h264(
     command = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error", "-i", str(source), "-an"]
     if size is not None:
         command += ["-vf", f"scale={size[0]}:{size[1]}"]
+    if max_frames is not None:
+        command += ["-frames:v", str(int(max_frames))]
     command += ["-c:v", "libx264", "-crf", str(crf), "-pix_fmt", "yuv420p", str(out)]
     try:
         subprocess.run(command, check=True, capture_output=True, text=True, timeout=300)

@@ -78,13 +78,19 @@ def vmc_rate(avatar: Avatar, bap: FbaAnimation | None = None, fap: FbaAnimation 
     return StreamRate(len(sizes), sum(sizes), _duration_s(bap, fap))
 
 
-def h264_rate(video: str | Path, *, crf: int = 23) -> StreamRate:
-    """Encode ``video`` as H.264 (libx264, no audio) with imageio-ffmpeg's ffmpeg and measure the file."""
+def h264_rate(video: str | Path, *, crf: int = 23, max_frames: int | None = None) -> StreamRate:
+    """Encode ``video`` as H.264 (libx264, no audio) with imageio-ffmpeg's ffmpeg and measure the file.
+
+    ``max_frames`` encodes and measures only the first N frames (None: the whole clip).
+    """
     try:
         import imageio_ffmpeg
     except ImportError as err:
         raise RetargetError("h264_rate needs imageio-ffmpeg (pip install imageio-ffmpeg)") from err
     n_frames, duration_s = imageio_ffmpeg.count_frames_and_secs(str(video))
+    if max_frames is not None and 0 < max_frames < n_frames:
+        duration_s *= max_frames / n_frames
+        n_frames = max_frames
     with tempfile.TemporaryDirectory() as tmp:
-        size = transcode_h264(video, Path(tmp) / "clip.mp4", crf=crf).stat().st_size
+        size = transcode_h264(video, Path(tmp) / "clip.mp4", crf=crf, max_frames=max_frames).stat().st_size
     return StreamRate(n_frames, size, duration_s)
