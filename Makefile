@@ -31,13 +31,18 @@ $(STAMP): pyproject.toml | $(BIN)/python
 demo: $(STAMP) web
 	$(BIN)/retarget demo --out out/demo
 
+# The suite in parallel workers (pytest-xdist, one per core: TEST_WORKERS=1 for one process), then
+# the few real-time checks (the `timing` marker) alone, so that the other workers do not load them.
+# Either pytest run exits 5 when it collected no test: make fails then too.
+TEST_WORKERS ?= auto
 test: $(STAMP) web
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) -m "not timing"
+	$(BIN)/python -m pytest -q -m timing
 
-# The developer's quick loop: everything but the long sweeps (the `slow` marker); make test and CI
-# run those too.
+# The developer's quick loop: everything but the long sweeps (the `slow` marker) and the real-time
+# checks; make test and CI run those too.
 test-fast: $(STAMP) web
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) -m "not slow and not timing"
 
 ifdef NPM
 web: $(WEB_BUILT)

@@ -16,6 +16,7 @@ from retarget.ik.seeds import arm_seeds
 
 N_RANDOM_TARGETS_DEFAULT = 1_000  # a seeded share for the quick loop (make test-fast)
 N_RANDOM_TARGETS_SLOW = 10_000
+SLOW_CHUNKS = 4  # the slow sweep as four tests, so that `pytest -n` spreads it over the cores
 N_FK_TARGETS = 300
 FK_TOLERANCE_M = 2e-3
 LIMIT_SLACK = 1e-6  # [rad]: the QP solver's feasibility tolerance (observed 7e-8)
@@ -70,11 +71,13 @@ def test_joint_limits_hold_and_no_penetration_over_random_targets(ik):
 
 
 @pytest.mark.slow
-def test_joint_limits_hold_and_no_penetration_over_ten_thousand_random_targets(ik):
-    _check_random_targets(ik, N_RANDOM_TARGETS_SLOW, seed=2024)
+@pytest.mark.parametrize("chunk", range(SLOW_CHUNKS))
+def test_joint_limits_hold_and_no_penetration_over_ten_thousand_random_targets(ik, chunk):
+    """The 10,000 targets in :data:`SLOW_CHUNKS` seeded runs (parallel test workers share them)."""
+    _check_random_targets(ik, N_RANDOM_TARGETS_SLOW // SLOW_CHUNKS, seed=[2024, chunk])
 
 
-def _check_random_targets(ik: HandIK, n: int, seed: int) -> None:
+def _check_random_targets(ik: HandIK, n: int, seed: int | list[int]) -> None:
     rng = np.random.default_rng(seed)
     lo, hi = ik.arms.model.jnt_range[:, 0], ik.arms.model.jnt_range[:, 1]
     worst_violation = 0.0

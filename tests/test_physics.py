@@ -31,6 +31,7 @@ HOLD_SAG_M = 0.01  # an arm held out sags less than this with the feed-forward [
 RULE_SAMPLING = 0.05  # the force-limit rule samples 4096 poses: new poses may need this much more
 RANDOM_TARGETS_DEFAULT = 200  # the seeded share of the 10,000 in the default run
 RANDOM_TARGETS_SLOW = 10_000
+SLOW_CHUNKS = 4  # the slow sweep as four tests, so that `pytest -n` spreads it over the cores
 FRAMES_PER_TARGET = 8  # 0.32 s at 25 fps: time for the arm to get there (8 rad/s: 2.6 rad)
 HAND_GEOMS = ("palm", "fingers", "thumb")
 BODY_GEOMS = ("chest", "abdomen", "pelvis", "neck", "head", "lower_face")
@@ -209,7 +210,7 @@ def _hand_body_distance(model: mujoco.MjModel, data: mujoco.MjData, pairs: list[
     return min(mujoco.mj_geomDistance(model, data, hand, body, 0.05, fromto) for hand, body in pairs)
 
 
-def _random_targets(avatar, n: int, seed: int) -> dict[str, float]:
+def _random_targets(avatar, n: int, seed: int | list[int]) -> dict[str, float]:
     """Send both arms to ``n`` random in-limit poses, every other one chosen to put a hand inside
     the body, each held for :data:`FRAMES_PER_TARGET` frames.
 
@@ -249,7 +250,7 @@ def _random_targets(avatar, n: int, seed: int) -> dict[str, float]:
     return worst
 
 
-def _check_random_targets(avatar, n: int, seed: int) -> None:
+def _check_random_targets(avatar, n: int, seed: int | list[int]) -> None:
     worst = _random_targets(avatar, n, seed)
     assert worst["inside"] > 0.4 * n, f"only {worst['inside']} of {n} poses put a hand inside the body"
     assert worst["reference"] < -0.05, "the poses should reach deep into the body"
@@ -267,8 +268,10 @@ def test_random_targets_leave_no_hand_inside_the_body(avatar):
 
 
 @pytest.mark.slow
-def test_ten_thousand_random_targets_leave_no_hand_inside_the_body(avatar):
-    _check_random_targets(avatar, RANDOM_TARGETS_SLOW, seed=0)
+@pytest.mark.parametrize("chunk", range(SLOW_CHUNKS))
+def test_ten_thousand_random_targets_leave_no_hand_inside_the_body(avatar, chunk):
+    """The 10,000 poses in :data:`SLOW_CHUNKS` seeded runs (parallel test workers share them)."""
+    _check_random_targets(avatar, RANDOM_TARGETS_SLOW // SLOW_CHUNKS, seed=[0, chunk])
 
 
 def _desk_distance(model: mujoco.MjModel, data: mujoco.MjData, side: str) -> float:
