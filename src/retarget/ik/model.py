@@ -1,8 +1,13 @@
-"""The IK model: the avatar's arms alone, every other joint welded at rest.
+"""The IK model: the avatar's arms alone, every other joint welded at its reference pose.
 
-IK drives only the arm joints (shoulder, elbow, wrist per side). Solving on a model with the spine,
-neck and face joints removed keeps the QP at 14 variables instead of 47: mink's cost grows with
-``nv``. The head and torso stay at rest in this model, so collision avoidance sees the rest head.
+IK drives only the arm joints the avatar's map lists (for the shipped avatar: shoulder, elbow, wrist
+per side). Solving on a model with the spine, neck, face and leg joints removed keeps the QP small
+(14 variables instead of 47 for the shipped avatar): mink's cost grows with ``nv``. The head and
+torso stay at their reference pose in this model, so collision avoidance sees them there.
+
+Collision classes are set here from the map, whatever the MJCF had: the arms' collision geoms
+collide with the body's collision geoms and with nothing else (``contype``/``conaffinity`` 2/1
+against 1/2), so MuJoCo's collision pass finds exactly the pairs IK keeps apart.
 """
 
 from __future__ import annotations
@@ -13,23 +18,11 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from retarget.avatar import HAND_POINT_SITES, Avatar
+from retarget.avatar import ARM_DOFS, ARM_GEOMS, BODY_GEOMS, SIDES, Avatar
+from retarget.avatar.kinematics import body_geoms, subtree_bodies
 from retarget.exceptions import IKError
 
-#: Joints IK moves, per side, in kinematic order (shoulder to wrist).
-ARM_DOFS = (
-    "shoulder_flexion",
-    "shoulder_abduct",
-    "shoulder_twisting",
-    "elbow_flexion",
-    "elbow_twisting",
-    "wrist_flexion",
-    "wrist_pivot",
-)
-#: Geoms that must not pass through the body, per side.
-ARM_GEOMS = ("forearm", "palm", "fingers")
-#: Geoms of the body the arms must stay out of.
-BODY_GEOMS = ("chest", "abdomen", "pelvis", "head", "lower_face", "neck")
+__all__ = ["ARM_DOFS", "ARM_GEOMS", "BODY_GEOMS", "ArmModel", "build_arm_model", "collision_geoms"]
 
 
 @dataclass(frozen=True)
@@ -40,15 +33,25 @@ class ArmModel:
         model: compiled MuJoCo model with only the arm joints.
         joint_names: its joints, in its qpos order.
         full_qpos_index: (nq_ik,) index into the full avatar's qpos for each IK joint.
-        side_dofs: per side, the IK dof indices of that arm.
+        side_dofs: per side, the IK dof indices of that arm, in the map's order.
+        side_joints: per side, the arm's joint names, in the map's order.
         shoulder_body: per side, the body whose origin is the shoulder joint centre.
+        elbow_body: per side, the body at the elbow (``None`` when the map names none).
+        hand_site: per side, the site IK drives.
+        arm_geoms: per side, the geoms kept out of the body.
+        body_geoms: the geoms the arms must stay out of.
     """
 
     model: mujoco.MjModel
     joint_names: tuple[str, ...]
     full_qpos_index: npt.NDArray[np.intp]
     side_dofs: dict[str, npt.NDArray[np.intp]]
+    side_joints: dict[str, tuple[str, ...]]
     shoulder_body: dict[str, str]
+    elbow_body: dict[str, str | None]
+    hand_site: dict[str, str]
+    arm_geoms: dict[str, tuple[str, ...]]
+    body_geoms: tuple[str, ...]
 
     def to_full(self, q_ik: npt.ArrayLike, q_full: npt.ArrayLike) -> npt.NDArray[np.float64]:
         """A copy of ``q_full`` with the arm joints set from ``q_ik``."""
@@ -61,54 +64,115 @@ class ArmModel:
         return np.asarray(q_full, dtype=np.float64)[self.full_qpos_index].copy()
 
 
-def build_arm_model(avatar: Avatar, xml_path: str | None = None) -> ArmModel:
+def collision_geoms(avatar: Avatar) -> tuple[dict[str, tuple[str, ...]], tuple[str, ...]]:
+    """Per side the arm geoms kept out of the body, and the body geoms (the map's, or its defaults).
+
+    Defaults: an arm's geoms from its elbow body down (the hand body's when the map names no
+    elbow); the body's are every other geom that is not on an arm and not on the world body.
+    """
+    model = avatar.model
+    arms: dict[str, tuple[str, ...]] = {}
+    arm_bodies: set[int] = set()
+    for side in SIDES:
+        arm = avatar.map.arm(side)
+        top_name = arm.elbow
+        if top_name is None:
+            top = int(model.site_bodyid[model.site(avatar.hand_site(side)).id])
+        else:
+            top = avatar.body_id(top_name)
+        shoulder_down = subtree_bodies(model, avatar.body_id(arm.shoulder))
+        arm_bodies.update(shoulder_down)
+        if arm.collision_geoms:
+            arms[side] = arm.collision_geoms
+        else:
+            arms[side] = tuple(model.geom(g).name for g in body_geoms(model, subtree_bodies(model, top)))
+    if avatar.map.body_geoms:
+        body = avatar.map.body_geoms
+    else:
+        others = [b for b in range(1, model.nbody) if b not in arm_bodies]
+        body = tuple(model.geom(g).name for g in body_geoms(model, others) if model.geom(g).name)
+    for side, names in arms.items():
+        unnamed = [n for n in names if not n]
+        if unnamed:
+            raise IKError(
+                f"the {side} arm of {avatar.model_file} has unnamed geoms below the elbow; name them or "
+                "list the arm's collision_geoms in the avatar map"
+            )
+    return arms, body
+
+
+def build_arm_model(avatar: Avatar) -> ArmModel:
     """Compile the arms-only IK model from the avatar's MJCF.
 
     Args:
-        avatar: the loaded avatar (its joint map gives the full-model indices).
-        xml_path: the MJCF to reduce; default: the shipped ``avatar.xml``.
-    """
-    from retarget.avatar_builder import build_avatar_xml
-    from retarget.resources import avatar_model_dir
+        avatar: the loaded avatar (its map gives the arm joints, hands and collision geoms).
 
-    if xml_path is None and avatar.height_m == _default_height():
-        spec = mujoco.MjSpec.from_file(str(avatar_model_dir() / "avatar.xml"))
-    elif xml_path is None:
-        spec = mujoco.MjSpec.from_string(build_avatar_xml(avatar.height_m))
-    else:
-        spec = mujoco.MjSpec.from_file(xml_path)
-    keep = {f"{s}_{dof}" for s in ("r", "l") for dof in ARM_DOFS}
+    Raises:
+        IKError: the map's arm joints, hand sites or geoms are missing, or the model cannot compile.
+    """
+    spec = avatar.new_spec()
+    keep = {name for side in SIDES for name in avatar.map.arm(side).joints}
     missing = sorted(keep - {j.name for j in avatar.joints})
     if missing:
-        raise IKError(f"the avatar lacks arm joints IK needs: {missing} (avatar.toml)")
+        raise IKError(f"the avatar lacks arm joints IK needs: {missing} ({avatar.model_file})")
+    arm_geoms, body = collision_geoms(avatar)
     for joint in list(spec.joints):
         if joint.name not in keep:
             spec.delete(joint)
-    for key in list(spec.keys):
-        spec.delete(key)
+    # What the model drives or measures refers to the joints removed: kinematics needs none of it.
+    for element in (*spec.keys, *spec.actuators, *spec.sensors, *spec.equalities, *spec.tendons):
+        spec.delete(element)
+    # Welded joints stay at the reference pose (rest), not at the model's qpos0.
+    _weld_at(spec, avatar)
+    colliding = {name: (2, 1) for names in arm_geoms.values() for name in names}
+    colliding.update({name: (1, 2) for name in body})
+    for geom in spec.geoms:
+        contype, conaffinity = colliding.get(geom.name, (0, 0))
+        geom.contype, geom.conaffinity = contype, conaffinity
     try:
         model = spec.compile()
     except ValueError as err:
-        raise IKError(f"cannot compile the IK arm model: {err}") from err
+        raise IKError(f"cannot compile the IK arm model of {avatar.model_file}: {err}") from err
     names = tuple(model.joint(i).name for i in range(model.njnt))
     full_index = np.array([avatar.joint(n).qpos_index for n in names], dtype=np.intp)
+    side_joints = {side: avatar.map.arm(side).joints for side in SIDES}
     side_dofs = {
-        side: np.array([model.joint(f"{prefix}_{dof}").dofadr[0] for dof in ARM_DOFS], dtype=np.intp)
-        for side, prefix in (("right", "r"), ("left", "l"))
+        side: np.array([model.joint(n).dofadr[0] for n in side_joints[side]], dtype=np.intp) for side in SIDES
     }
-    for site in HAND_POINT_SITES.values():
+    sites = {side: avatar.hand_site(side) for side in SIDES}
+    for site in sites.values():
         if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site) < 0:
-            raise IKError(f"the avatar has no hand site {site!r} (avatar.xml)")
+            raise IKError(f"the avatar has no hand site {site!r} ({avatar.model_file})")
+    for name in [g for names in arm_geoms.values() for g in names] + list(body):
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name) < 0:
+            raise IKError(f"the avatar has no geom {name!r} that collision avoidance needs")
     return ArmModel(
         model=model,
         joint_names=names,
         full_qpos_index=full_index,
         side_dofs=side_dofs,
-        shoulder_body={"right": "r_upperarm", "left": "l_upperarm"},
+        side_joints=side_joints,
+        shoulder_body={side: avatar.map.arm(side).shoulder for side in SIDES},
+        elbow_body={side: avatar.map.arm(side).elbow for side in SIDES},
+        hand_site=sites,
+        arm_geoms=arm_geoms,
+        body_geoms=body,
     )
 
 
-def _default_height() -> float:
-    from retarget.resources import avatar_model_dir, load_toml
+def _weld_at(spec: mujoco.MjSpec, avatar: Avatar) -> None:
+    """Bake the rest pose of the removed joints into their bodies, where it differs from qpos0.
 
-    return float(load_toml(avatar_model_dir() / "avatar.toml")["body"]["height_m"])
+    The shipped avatar's rest is its ``qpos0``: nothing to do. A model whose ``rest`` keyframe
+    bends a welded joint would otherwise keep that joint at zero in the IK model.
+    """
+    rest = avatar.rest_qpos
+    if np.array_equal(rest, avatar.model.qpos0):
+        return
+    moved = [j for j in avatar.joints if rest[j.qpos_index] != avatar.model.qpos0[j.qpos_index]]
+    welded = [j.name for j in moved if j.name not in {n for s in SIDES for n in avatar.map.arm(s).joints}]
+    if welded:
+        raise IKError(
+            f"the rest pose of {avatar.model_file} bends joints the IK welds ({welded}); give the model "
+            "a rest keyframe equal to its zero pose for those joints"
+        )

@@ -20,9 +20,10 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from retarget.avatar import HAND_POINT_SITES, Avatar
+from retarget.avatar import Avatar
+from retarget.avatar.kinematics import arm_reach
 from retarget.exceptions import IKError
-from retarget.ik.model import ARM_DOFS, ARM_GEOMS, BODY_GEOMS, ArmModel, build_arm_model
+from retarget.ik.model import ArmModel, build_arm_model
 from retarget.ik.seeds import arm_seeds
 
 logger = logging.getLogger(__name__)
@@ -132,19 +133,11 @@ class IKSettings:
             raise IKError(f"invalid IK settings {bad}: {self!r}")
 
 
-#: Canonical arm poses [deg] tried when re-seeding (shoulder flexion, abduct, twisting, elbow).
-_SEED_POSES_DEG = (
-    (10.0, 8.0, 0.0, 25.0),  # relaxed
-    (60.0, 10.0, 20.0, 60.0),  # hand in front of the belly
-    (90.0, 0.0, 0.0, 0.0),  # arm straight forward
-    (30.0, 60.0, -10.0, 30.0),  # arm out to the side
-    (150.0, 20.0, 0.0, 20.0),  # arm up
-    (60.0, -10.0, 60.0, 120.0),  # hand to the opposite shoulder
-    (20.0, 30.0, -60.0, 100.0),  # forearm out, elbow low
-)
-
-
+#: Pseudo-random arm poses within the limits added to the map's seed poses (seeded per side).
 _RANDOM_SEEDS = 12
+#: Axes at rest [world] of a shoulder the closed-form seeds decompose (flexion, abduct, twisting)
+#: and of the elbow: the shipped avatar's (H-Anim) arm.
+_HANIM_ARM_AXES = np.array([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
 
 
 @dataclass
@@ -172,7 +165,7 @@ class HandIK:
         self._posture_q = self.arms.from_full(avatar.keyframe("ready"))
         self.hand_tasks = {
             side: mink.FrameTask(
-                frame_name=HAND_POINT_SITES[side],
+                frame_name=self.arms.hand_site[side],
                 frame_type="site",
                 position_cost=1.0,
                 orientation_cost=0.0,
@@ -192,20 +185,20 @@ class HandIK:
         self.relaxed_steps = 0  # QP steps that needed a limit dropped (infeasible otherwise)
         self.backtracked_steps = 0  # steps shortened so that no arm geom entered the body
         self._site_ids = {
-            side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, HAND_POINT_SITES[side]) for side in SIDES
+            side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, self.arms.hand_site[side]) for side in SIDES
         }
         self._shoulder_ids = {
             side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.arms.shoulder_body[side])
             for side in SIDES
         }
         self._fromto = np.zeros(6)
-        self._clearance_pairs = [
-            (model.geom(f"{p}_{a}").id, model.geom(b).id)
-            for p in ("r", "l")
-            for a in ARM_GEOMS
-            for b in BODY_GEOMS
-        ]
-        self.reach_m = self._straight_arm_reach()
+        self._side_pairs = {
+            side: [(model.geom(a).id, model.geom(b).id) for a in self.arms.arm_geoms[side] for b in self.arms.body_geoms]
+            for side in SIDES
+        }
+        self._clearance_pairs = [pair for side in SIDES for pair in self._side_pairs[side]]
+        self.reach_m = self._arm_reach()
+        self._closed_form = {side: self._has_hanim_shoulder(side) for side in SIDES}
         self._lengths = self._segment_lengths()
         self._dof_limits = {
             side: (
@@ -221,10 +214,8 @@ class HandIK:
 
     def _make_limits(self, model: mujoco.MjModel) -> list[mink.Limit]:
         s = self.settings
-        arm_geoms = [f"{p}_{g}" for p in ("r", "l") for g in ARM_GEOMS]
-        for name in arm_geoms + list(BODY_GEOMS):
-            if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name) < 0:
-                raise IKError(f"the avatar has no geom {name!r} that collision avoidance needs")
+        arm_geoms = [g for side in SIDES for g in self.arms.arm_geoms[side]]
+        body_geoms = list(self.arms.body_geoms)
         return [
             mink.ConfigurationLimit(model=model, gain=0.95, min_distance_from_limits=0.0),
             mink.VelocityLimit(
@@ -233,63 +224,92 @@ class HandIK:
             ),
             mink.CollisionAvoidanceLimit(
                 model=model,
-                geom_pairs=[(arm_geoms, list(BODY_GEOMS))],
+                geom_pairs=[(arm_geoms, body_geoms)],
                 gain=0.85,
                 minimum_distance_from_collisions=s.collision_margin_m,
                 collision_detection_distance=s.collision_detection_m,
             ),
         ]
 
-    def _straight_arm_reach(self) -> dict[str, float]:
-        """Shoulder-to-palm distance with the arm straight (the rest pose) [m]."""
-        self.configuration.update(np.zeros(self.arms.model.nq))
-        data = self.configuration.data
+    def _arm_reach(self) -> dict[str, float]:
+        """The largest shoulder-to-hand distance per arm [m] (the straight arm, for most models)."""
+        model = self.arms.model
         return {
-            side: float(
-                np.linalg.norm(data.site_xpos[self._site_ids[side]] - data.xpos[self._shoulder_ids[side]])
+            side: arm_reach(
+                model,
+                model.jnt_qposadr[[model.joint(n).id for n in self.arms.side_joints[side]]],
+                self._site_ids[side],
+                self._shoulder_ids[side],
+                base_qpos=np.zeros(model.nq),
             )
             for side in SIDES
         }
 
-    @staticmethod
-    def _side_joint_names(side: str) -> list[str]:
-        prefix = "r" if side == "right" else "l"
-        return [f"{prefix}_{dof}" for dof in ARM_DOFS]
+    def _side_joint_names(self, side: str) -> list[str]:
+        return list(self.arms.side_joints[side])
 
     def _seed_list(self, side: str) -> list[npt.NDArray[np.float64]]:
-        prefix = "r" if side == "right" else "l"
-        mirror = -1.0 if side == "right" else 1.0  # abduct/twisting signs flip on the right
-        dofs = self.arms.side_dofs[side]
+        """The map's seed poses (given for the right arm; the left mirrored; none: the ready pose),
+        then random ones."""
+        model = self.arms.model
+        names = self.arms.side_joints[side]
+        lo = model.jnt_range[[model.joint(n).id for n in names], 0]
+        hi = model.jnt_range[[model.joint(n).id for n in names], 1]
+        right = self.arms.side_joints["right"]
+        signs = self.avatar.mirror_signs
         seeds = []
-        for flex, abd, twist, elbow in _SEED_POSES_DEG:
-            values = dict.fromkeys(ARM_DOFS, 0.0)
-            values.update(
-                shoulder_flexion=flex,
-                shoulder_abduct=mirror * abd,
-                shoulder_twisting=-mirror * twist,
-                elbow_flexion=elbow,
-            )
-            seed = np.radians([values[d] for d in ARM_DOFS])
-            lo = self.arms.model.jnt_range[[self.arms.model.joint(f"{prefix}_{d}").id for d in ARM_DOFS], 0]
-            hi = self.arms.model.jnt_range[[self.arms.model.joint(f"{prefix}_{d}").id for d in ARM_DOFS], 1]
-            seeds.append(np.clip(seed, lo, hi))
+        for pose in self.avatar.map.seeds_deg:
+            values = dict.fromkeys(names, 0.0)
+            for name, deg in pose.items():
+                if side == "right":
+                    values[name] = deg
+                elif signs:  # the left arm takes the mirrored right pose
+                    k = right.index(name)
+                    values[names[k]] = signs[(name, names[k])] * deg
+            seeds.append(np.clip(np.radians([values[n] for n in names]), lo, hi))
+        if not seeds:  # a map without seed poses: its ready pose
+            ready = self.arms.from_full(self.avatar.keyframe("ready"))
+            seeds.append(np.clip(ready[self.arms.side_dofs[side]], lo, hi))
         # A few fixed pseudo-random poses within the limits cover what the canonical ones miss
         # (seeded: the solver stays deterministic).
         rng = np.random.default_rng(1 if side == "right" else 2)
         seeds += [rng.uniform(lo, hi) for _ in range(_RANDOM_SEEDS)]
-        if len(dofs) != len(ARM_DOFS):
-            raise IKError(f"the {side} arm has {len(dofs)} IK joints; expected {len(ARM_DOFS)}")
         return seeds
 
+    def _has_hanim_shoulder(self, side: str) -> bool:
+        """True when the arm starts with the H-Anim shoulder and elbow the closed-form seeds solve.
+
+        Flexion about -x, abduct about -y, twisting about -z through the shoulder centre, then the
+        elbow about -x at the elbow body, the upper arm hanging along -z at zero (the shipped avatar).
+        """
+        model, elbow = self.arms.model, self.arms.elbow_body[side]
+        names = self.arms.side_joints[side]
+        if elbow is None or len(names) < 4:
+            return False
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        ids = [model.joint(n).id for n in names[:4]]
+        shoulder = data.xpos[self._shoulder_ids[side]]
+        elbow_pos = data.xpos[model.body(elbow).id]
+        hanging = elbow_pos - shoulder
+        return bool(
+            np.allclose(data.xaxis[ids], _HANIM_ARM_AXES, atol=1e-9)
+            and np.allclose(data.xanchor[ids[:3]], shoulder, atol=1e-9)
+            and np.allclose(data.xanchor[ids[3]], elbow_pos, atol=1e-9)
+            and np.allclose(hanging / np.linalg.norm(hanging), [0.0, 0.0, -1.0], atol=1e-9)
+        )
+
     def _segment_lengths(self) -> dict[str, tuple[float, float]]:
-        """(shoulder-elbow, elbow-palm site) lengths per side [m], at rest."""
+        """(shoulder-elbow, elbow-hand site) lengths per side [m], at the joints' zero."""
         model = self.arms.model
         self.configuration.update(np.zeros(model.nq))
         data = self.configuration.data
         out = {}
         for side in SIDES:
-            prefix = "r" if side == "right" else "l"
-            elbow = data.xpos[model.body(f"{prefix}_forearm").id]
+            elbow_body = self.arms.elbow_body[side]
+            if elbow_body is None:
+                continue
+            elbow = data.xpos[model.body(elbow_body).id]
             out[side] = (
                 float(np.linalg.norm(elbow - data.xpos[self._shoulder_ids[side]])),
                 float(np.linalg.norm(data.site_xpos[self._site_ids[side]] - elbow)),
@@ -297,18 +317,21 @@ class HandIK:
         return out
 
     def _analytic_seeds(self, side: str, target: npt.NDArray[np.float64]) -> list[npt.NDArray[np.float64]]:
-        """Closed-form arm poses on the target (wrist straight), those within the joint limits."""
+        """Closed-form arm poses on the target (wrist straight), those within the joint limits.
+
+        Only for an arm with the H-Anim shoulder (:meth:`_has_hanim_shoulder`); others re-seed from
+        the map's seed poses and the random ones.
+        """
+        if not self._closed_form[side]:
+            return []
         L1, L2 = self._lengths[side]
         lo, hi = self._dof_limits[side]
         seeds = []
         for flex, abd, twist, elbow in arm_seeds(
             target - self.shoulder_position(side), upper_arm_m=L1, forearm_m=L2, n_swivel=12
         ):
-            seed = np.zeros(len(ARM_DOFS))
-            seed[ARM_DOFS.index("shoulder_flexion")] = flex
-            seed[ARM_DOFS.index("shoulder_abduct")] = abd
-            seed[ARM_DOFS.index("shoulder_twisting")] = twist
-            seed[ARM_DOFS.index("elbow_flexion")] = elbow
+            seed = np.zeros(len(lo))
+            seed[:4] = flex, abd, twist, elbow  # flexion, abduct, twisting, elbow flexion
             if np.all(seed >= lo) and np.all(seed <= hi):
                 seeds.append(seed)
         return seeds
@@ -330,12 +353,15 @@ class HandIK:
         """The current arm configuration (IK model qpos), a copy."""
         return self.configuration.q.copy()
 
-    def body_clearance(self) -> float:
-        """Smallest distance [m] between a forearm/hand geom and the body now (< 0: inside)."""
+    def body_clearance(self, side: str | None = None) -> float:
+        """Smallest distance [m] between a forearm/hand geom and the body now (< 0: inside).
+
+        Args:
+            side: that arm's geoms only; ``None``: both arms'.
+        """
         model, data = self.arms.model, self.configuration.data
-        return min(
-            mujoco.mj_geomDistance(model, data, a, b, 1.0, self._fromto) for a, b in self._clearance_pairs
-        )
+        pairs = self._clearance_pairs if side is None else self._side_pairs[side]
+        return min(mujoco.mj_geomDistance(model, data, a, b, 1.0, self._fromto) for a, b in pairs)
 
     def hand_position(self, side: str) -> npt.NDArray[np.float64]:
         """Current world position [m] of a hand site."""
@@ -448,17 +474,19 @@ class HandIK:
         margin = self.settings.collision_margin_m
         tolerance = self.settings.tolerance_m
         start = self.configuration.q.copy()
-        best = (self.body_clearance() < margin, self._error(side, target))  # (inside margin, error)
+        # (inside margin, error); only this arm's clearance counts: the other arm may rest against
+        # the body (a hand on the chest) without keeping this one from re-seeding
+        best = (self.body_clearance(side) < margin, self._error(side, target))
         best_q = start
         iterations = 0
         for seed in self._analytic_seeds(side, target) + self._sides[side].seeds:
             q = start.copy()
             q[dofs] = seed
             self.configuration.update(q)
-            if self.body_clearance() < margin:
+            if self.body_clearance(side) < margin:
                 continue  # collision avoidance cannot pull an arm back out of the body
             iterations += self._iterate(tasks, self.settings.reseed_iterations)
-            clearance = self.body_clearance()
+            clearance = self.body_clearance(side)
             if clearance < 0.0:
                 continue
             candidate = (clearance < margin, self._error(side, target))
