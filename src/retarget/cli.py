@@ -63,6 +63,29 @@ class _Progress:
         sys.stderr.flush()
 
 
+def _avatar(args: argparse.Namespace):  # noqa: ANN202 - an Avatar
+    """The avatar of ``--avatar MODEL.xml [--avatar-map MAP.toml]``, else the shipped one."""
+    from retarget.avatar import load_avatar, load_avatar_model
+
+    model, avatar_map = getattr(args, "avatar", None), getattr(args, "avatar_map", None)
+    if model is None:
+        if avatar_map is not None:
+            raise RetargetError("--avatar-map MAP.toml needs --avatar MODEL.xml (the model it maps)")
+        return load_avatar()
+    return load_avatar_model(model, avatar_map)
+
+
+def _bvh_skeleton(args: argparse.Namespace):  # noqa: ANN202 - a TargetSkeleton or None
+    """The skeleton of ``--bvh-skeleton FILE.bvh [--bvh-skeleton-map MAP.toml]``, read before the run."""
+    if getattr(args, "bvh_skeleton", None) is None:
+        if getattr(args, "bvh_skeleton_map", None) is not None:
+            raise RetargetError("--bvh-skeleton-map MAP.toml needs --bvh-skeleton FILE.bvh")
+        return None
+    from retarget.export.bvh_target import read_target_skeleton
+
+    return read_target_skeleton(args.bvh_skeleton, name_map=args.bvh_skeleton_map)
+
+
 def _cmd_play(args: argparse.Namespace) -> int:
     from retarget.playback import play
     from retarget.render import RenderSettings
@@ -70,6 +93,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     width, height = args.size
     result = play(
         args.files,
+        avatar=_avatar(args),
         out=None if args.no_video else args.out,
         png_dir=args.png_dir,
         camera=args.camera,
@@ -114,13 +138,11 @@ def _parse_gesture_at(text: str) -> tuple[str, float]:
         raise RetargetError(f"--gesture time must be seconds, e.g. greeting@2.0; got {text!r}") from err
 
 
-def _behaviour_layers(args: argparse.Namespace):  # noqa: ANN202
-    from retarget.avatar import load_avatar
+def _behaviour_layers(args: argparse.Namespace, avatar):  # noqa: ANN001, ANN202
     from retarget.behaviours.expressions import parse_expression
     from retarget.behaviours.gestures import load_gesture
     from retarget.run import BehaviourLayers
 
-    avatar = load_avatar()
     gestures = []
     for text in args.gesture or []:
         name, at = _parse_gesture_at(text)
@@ -153,12 +175,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     streamer = None
     if args.command == "send" and not (args.to or args.ws):
         raise RetargetError("retarget send needs --to HOST:PORT (UDP) and/or --ws HOST:PORT (WebSocket)")
+    avatar = _avatar(args)
+    bvh_skeleton = _bvh_skeleton(args)
     if args.to or args.vmc or args.ws:
-        from retarget.avatar import load_avatar
         from retarget.streaming import FrameStreamer, parse_address
 
         streamer = FrameStreamer(
-            load_avatar(),
+            avatar,
             parse_address(args.to) if args.to else None,
             parse_address(args.vmc) if args.vmc else None,
             ws_listen=parse_address(args.ws) if args.ws else None,
@@ -185,9 +208,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
             source,
             args.out,
             config=config,
+            avatar=avatar,
+            bvh_skeleton=bvh_skeleton,
             max_frames=args.max_frames,
             render=not args.no_render,
-            behaviour_layers=_behaviour_layers(args),
+            behaviour_layers=_behaviour_layers(args, avatar),
             on_frame=streamer,
             progress=None if live else stderr_progress("retarget " + args.command),
             live_report=(lambda line: print(line, file=sys.stderr)) if live else None,
@@ -273,14 +298,15 @@ def _cmd_gestures(args: argparse.Namespace) -> int:
 
 
 def _cmd_gesture(args: argparse.Namespace) -> int:
-    from retarget.avatar import load_avatar
     from retarget.behaviours.gestures import load_gesture
     from retarget.playback import play
     from retarget.render import RenderSettings
 
-    files = load_gesture(args.name, avatar=load_avatar(), source_unit=args.source_unit).files
+    avatar = _avatar(args)
+    files = load_gesture(args.name, avatar=avatar, source_unit=args.source_unit).files
     result = play(
         files,
+        avatar=avatar,
         out=args.out,
         camera=args.camera,
         settings=RenderSettings(width=640, height=480),
@@ -305,15 +331,77 @@ def _report_run(result) -> None:  # noqa: ANN001 - a RunResult
 def _cmd_demo(args: argparse.Namespace) -> int:
     from retarget.demo import run_demo
 
-    report = run_demo(args.out, progress=lambda line: print(f"demo: {line}"))
+    avatar = _avatar(args)
+    report = run_demo(
+        args.out,
+        progress=lambda line: print(f"demo: {line}"),
+        avatar=avatar,
+        bvh_skeleton=_bvh_skeleton(args),
+    )
     _report_run(report.result)
-    print("demo: error against the clip's ground truth (median / p90):")
+    scaled = "" if avatar.source is None else f", scaled to {avatar.name} (x{avatar.size_ratio:.3f})"
+    print(f"demo: error against the clip's ground truth{scaled} (median / p90):")
     for side, (median, p90) in report.hand_error_cm.items():
         print(f"  {side} hand position   {median:5.1f} / {p90:5.1f} cm")
     print(f"  head turn             {report.turn_error_deg[0]:5.1f} / {report.turn_error_deg[1]:5.1f} deg")
     print(f"  head nick             {report.nick_error_deg[0]:5.1f} / {report.nick_error_deg[1]:5.1f} deg")
+    if avatar.source is not None:
+        print("demo: hand position by segment of the clip, median right / left [cm]:")
+        for segment, sides in report.segment_hand_error_cm.items():
+            cells = " / ".join(f"{sides[s]:5.1f}" if s in sides else "    -" for s in ("right", "left"))
+            print(f"  {segment:14s} {cells}")
     print(f"demo: input clip and ground truth in {report.clip.video.parent.resolve()}")
     return 0
+
+
+def _cmd_avatar_check(args: argparse.Namespace) -> int:
+    from retarget.avatar.propose import propose_map
+
+    proposal = propose_map(args.model)
+    out = args.out or f"{os.path.splitext(os.path.basename(args.model))[0]}.map.toml"
+    proposal.write(out)
+    print(f"proposed a map for {args.model} -> {out}")
+    for line in proposal.found:
+        print(f"  found: {line}")
+    for line in proposal.missing:
+        print(f"  not found: {line}")
+    if proposal.problem is not None:
+        print(f"  check failed: {proposal.problem}")
+        return 1
+    print(f"  the map loads: retarget run VIDEO --avatar {args.model} --avatar-map {out}")
+    return 0
+
+
+def _add_avatar_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--avatar",
+        default=None,
+        metavar="MODEL.xml",
+        help="drive another MJCF humanoid [default: the shipped avatar]",
+    )
+    parser.add_argument(
+        "--avatar-map",
+        default=None,
+        metavar="MAP.toml",
+        help="the avatar's map (hands, arm joints, head, BAP/FAP ids) [default: the map shipped for a known "
+        "model; 'retarget avatar check MODEL.xml' proposes one]",
+    )
+
+
+def _add_bvh_skeleton_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--bvh-skeleton",
+        default=None,
+        metavar="FILE.bvh",
+        help="write animation.bvh on this file's hierarchy, names and rest offsets (Mixamo, CMU/Biovision, "
+        "Bandai Namco, Second Life names recognised)",
+    )
+    parser.add_argument(
+        "--bvh-skeleton-map",
+        default=None,
+        metavar="MAP.toml",
+        help="the BVH skeleton's joint names, [bones] BONE = JOINT (when they are not recognised)",
+    )
 
 
 def _add_source_unit(parser: argparse.ArgumentParser) -> None:
@@ -353,6 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="play the file through the simulated avatar (default: kinematic, the file is authoritative)",
     )
     _add_source_unit(play)
+    _add_avatar_options(play)
     play.set_defaults(func=_cmd_play)
 
     inspect = sub.add_parser("inspect", help="describe a .bap/.fap file: header, frames, parameters")
@@ -390,6 +479,8 @@ def build_parser() -> argparse.ArgumentParser:
         "pulse:default, oss:/dev/dsp, file:speech.wav [default: %(const)s]",
     )
     run.add_argument("--vmc", metavar="HOST:PORT", help="also send the pose as VMC (OSC/UDP)")
+    _add_avatar_options(run)
+    _add_bvh_skeleton_options(run)
     run.set_defaults(
         func=_cmd_run,
         to=None,
@@ -478,13 +569,29 @@ def build_parser() -> argparse.ArgumentParser:
     gesture.add_argument("--out", default="gesture.mp4", help="output MP4 [default: %(default)s]")
     gesture.add_argument("--camera", choices=CAMERAS, default="front", help="[default: %(default)s]")
     _add_source_unit(gesture)
+    _add_avatar_options(gesture)
     gesture.set_defaults(func=_cmd_gesture)
 
     demo = sub.add_parser(
         "demo", help="the whole pipeline on the built-in synthetic operator, scored against its truth"
     )
     demo.add_argument("--out", default="out/demo", help="output folder [default: %(default)s]")
+    _add_avatar_options(demo)
+    _add_bvh_skeleton_options(demo)
     demo.set_defaults(func=_cmd_demo)
+
+    avatar = sub.add_parser(
+        "avatar", help="another MJCF humanoid as the avatar: check a model, propose a map"
+    )
+    avatar_sub = avatar.add_subparsers(dest="avatar_command", metavar="ACTION", parser_class=_Parser)
+    avatar_sub.required = True
+    check = avatar_sub.add_parser(
+        "check",
+        help="propose a map for MODEL.xml from its joint and body names, write it, say what is missing",
+    )
+    check.add_argument("model", metavar="MODEL.xml")
+    check.add_argument("--out", default=None, metavar="MAP.toml", help="[default: MODEL.map.toml here]")
+    check.set_defaults(func=_cmd_avatar_check)
     return parser
 
 

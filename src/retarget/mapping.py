@@ -21,6 +21,12 @@ with A mapping W's axes to the avatar's world (X -> +x its left, Y -> -z, Z -> +
 the avatar's right hand. ``scale`` is the avatar's head height over the operator's, unless the
 config fixes it: the width of the avatar's face skin (seen from its operator camera) over the
 operator's head box width reprojected onto the face plane.
+
+Any other avatar (``--avatar MODEL.xml``) is driven the same way from its own face centre, with the
+scale measured against the shipped avatar's face (a person's head says how big the person is, not
+how big a cartoon head is) times the avatar's :attr:`~retarget.avatar.Avatar.size_ratio`, its arm
+length over the shipped avatar's: a hand at the end of the operator's reach lands at the end of
+the avatar's.
 """
 
 from __future__ import annotations
@@ -34,7 +40,8 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from retarget.avatar import FACE_SKIN_GEOMS, Avatar
+from retarget.avatar import Avatar, load_avatar
+from retarget.avatar.kinematics import body_geoms
 from retarget.camera import SimplifiedCamera, reproject_to_plane
 from retarget.config import CameraConfig, MappingConfig
 from retarget.exceptions import AvatarError
@@ -71,9 +78,8 @@ def _face_skin(avatar: Avatar) -> tuple[float, float, float, float, float]:
     cam = model.camera("operator").id
     axes = data.cam_xmat[cam].reshape(3, 3)  # columns: right, up, back
     origin = data.cam_xpos[cam].copy()
-    face = {model.geom(g).id for g in FACE_SKIN_GEOMS}
-    eyes = 0.5 * (avatar.site_position(data, "r_pupil") + avatar.site_position(data, "l_pupil"))
-    aim = eyes - origin
+    face = set(face_geom_ids(avatar))
+    aim = face_aim_point(avatar, data) - origin
     aim /= np.linalg.norm(aim)
     # Rays over a cone around the face; keep the hits on skin of the face.
     hits = []
@@ -110,6 +116,24 @@ def _face_skin(avatar: Avatar) -> tuple[float, float, float, float, float]:
     height = float(np.linalg.norm(top - bottom))
     width = float(np.linalg.norm(right_end - left))
     return float(centre[0]), float(centre[1]), float(centre[2]), height, width
+
+
+def face_geom_ids(avatar: Avatar) -> list[int]:
+    """The geoms a skin tracker sees as the avatar's face: the map's, else its head body's."""
+    model = avatar.model
+    names = avatar.map.head.face_geoms
+    if names:
+        return [model.geom(g).id for g in names]
+    return body_geoms(model, [avatar.body_id(avatar.map.head.body)])
+
+
+def face_aim_point(avatar: Avatar, data: mujoco.MjData) -> npt.NDArray[np.float64]:
+    """Where the face measurement aims [m]: between the map's aim sites (the eyes), else the face
+    geoms' centre."""
+    sites = avatar.map.head.aim_sites
+    if sites:
+        return np.mean([avatar.site_position(data, s) for s in sites], axis=0)
+    return np.mean(data.geom_xpos[face_geom_ids(avatar)], axis=0)
 
 
 def avatar_face_centre(avatar: Avatar) -> npt.NDArray[np.float64]:
@@ -162,7 +186,9 @@ class OperatorMapping:
         self._P = self._cam.P
         self._centre = np.array([(width - 1) / 2, (height - 1) / 2])
         self.avatar_face = avatar_face_centre(self.avatar)
-        self._avatar_face_m = avatar_face_width(self.avatar)
+        # A person's head width is compared with a person's face: the shipped avatar's.
+        reference = self.avatar if self.avatar.source is None else load_avatar()
+        self._avatar_face_m = avatar_face_width(reference)
         self._hand_plane_z = self.camera.plane_depth_m - self.camera.distance_m  # < 0: nearer
         self._t0: float | None = None
 
@@ -205,7 +231,8 @@ class OperatorMapping:
             self.scale = self.mapping.scale
         else:
             operator_head = float(np.median(self._head_widths))
-            self.scale = float(np.clip(self._avatar_face_m / max(operator_head, 1e-3), 0.5, 2.0))
+            person = float(np.clip(self._avatar_face_m / max(operator_head, 1e-3), 0.5, 2.0))
+            self.scale = person * self.avatar.size_ratio
         logger.info(
             "calibrated: face at W %s m, scale %.3f (from %d frames)",
             np.round(self.face_w, 3),

@@ -97,10 +97,8 @@ class Pipeline:
         self._filters = {s: OneEuroFilter(min_cutoff_hz=sm.min_cutoff_hz, beta=sm.beta) for s in SIDES}
         self._head_filter = OneEuroFilter(min_cutoff_hz=sm.head_min_cutoff_hz, beta=sm.head_beta)
         self._ready = self.avatar.keyframe("ready")
-        self._neck = {
-            "turn": self.avatar.joint("skullbase_torsion"),
-            "nick": self.avatar.joint("skullbase_tilt"),
-        }
+        # the joints the map gives the head turn and nick (a FAP-only head: its carrier joints)
+        self._neck = {role: self.avatar.head_joints(role) for role in ("turn", "nick")}
         self._last_t: float | None = None
         self.timer = StageTimer()
 
@@ -135,8 +133,12 @@ class Pipeline:
         self.timer.add("ik", t2 - t1)
         qpos = self.ik.arms.to_full(self.ik.q, result.qpos)
         turn, nick = self._head_angles(obs, t)
-        qpos[self._neck["turn"].qpos_index] = math.radians(turn)
-        qpos[self._neck["nick"].qpos_index] = math.radians(nick)
+        for role, value in (("turn", turn), ("nick", nick)):
+            joints = self._neck[role]
+            for joint in joints:  # split evenly over the joints that take it
+                qpos[joint.qpos_index] = (
+                    math.radians(value) / len(joints) if len(joints) > 1 else math.radians(value)
+                )
         for side in SIDES:
             if targets[side] is not None:
                 status[side] = _status_name(result, side, status[side])
@@ -174,9 +176,21 @@ class Pipeline:
         if not np.all(np.isfinite(raw)) or obs.head.state.value not in _USABLE_STATES:
             raw = np.zeros(2)  # no head: back to centre, smoothly (the filter keeps it continuous)
         turn, nick = self._head_filter(raw, t)
-        turn_lo, turn_hi = np.degrees(self._neck["turn"].range)
-        nick_lo, nick_hi = np.degrees(self._neck["nick"].range)
+        turn_lo, turn_hi = self._range_deg("turn")
+        nick_lo, nick_hi = self._range_deg("nick")
         return float(np.clip(turn, turn_lo, turn_hi)), float(np.clip(nick, nick_lo, nick_hi))
+
+    def _range_deg(self, role: str) -> tuple[float, float]:
+        """The head turn's or nick's range [deg]: its joints' ranges added (each takes a share)."""
+        joints = self._neck[role]
+        if len(joints) == 1:
+            lo, hi = np.degrees(joints[0].range)
+            return float(lo), float(hi)
+        n = len(joints)
+        return (
+            float(n * max(np.degrees(j.range[0]) for j in joints)),
+            float(n * min(np.degrees(j.range[1]) for j in joints)),
+        )
 
 
 def _status_name(result: IKResult, side: str, gate_status: str) -> str:

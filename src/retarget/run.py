@@ -57,6 +57,7 @@ from retarget.pipeline import Pipeline, PoseFrame
 from retarget.render import AvatarRenderer, Mp4Writer, RenderSettings, write_png
 
 if TYPE_CHECKING:
+    from retarget.export.bvh_target import TargetSkeleton
     from tracking import TrackerConfig
 
 logger = logging.getLogger(__name__)
@@ -129,6 +130,7 @@ def run(
     on_frame: Callable[[float, npt.NDArray[np.float64]], None] | None = None,
     progress: Callable[[int, int | None], None] | None = None,
     live_report: Callable[[str], None] | None = None,
+    bvh_skeleton: TargetSkeleton | None = None,
 ) -> RunResult:
     """Run the whole pipeline on a video file (or an image folder, or a camera index).
 
@@ -146,6 +148,8 @@ def run(
         on_frame: called with (time [s], final pose) of every frame as it is made (e.g. to send it).
         progress: called as ``progress(done, total_or_None)`` per frame.
         live_report: for live sources, called about once a second with an fps/latency line.
+        bvh_skeleton: write ``animation.bvh`` on this skeleton (``--bvh-skeleton``) instead of the
+            avatar's own.
 
     Raises:
         RetargetError: the source cannot be opened or has no frames, no person was found, or the
@@ -286,7 +290,10 @@ def run(
     bap, fap = poses_to_animations(avatar, poses, fps=fps, name="animation")
     write_bap(bap, out / "animation.bap", version="3.2")
     write_fap(fap, out / "animation.fap")
-    write_bvh(avatar, poses, out / "animation.bvh", fps=fps)
+    if bvh_skeleton is None:
+        write_bvh(avatar, poses, out / "animation.bvh", fps=fps)
+    else:
+        bvh_skeleton.write(avatar, poses, out / "animation.bvh", fps=fps)
     write_tracks_csv(out / "tracks.csv", observations)
     write_png(out / "angles.png", plot_angles(fap.values[:, 47], fap.values[:, 48], fps=fps))
     summary = _summary(

@@ -24,7 +24,9 @@ quaternions ``wxyz`` as in MuJoCo, colours linear RGBA 0-1)::
 
 Map semantics (those of :func:`retarget.fba.conversion.animation_to_poses`): a ``bap`` entry's
 joint is the sum of its masked ids times ``bap_unit_rad``, set only when one of them is masked; a
-``fap`` entry's joint is its first masked id times ``scale`` [m or rad per FAP unit]; a ``head``
+``fap`` entry's joint is its first masked id times ``scale`` [m or rad per FAP unit] (a ``bap``
+entry of another model's joint may carry ``scale`` and ``offset``: the joint is then ``offset +``
+that sum ``/ scale``; the browser client of this version reads neither); a ``head``
 entry sets its joint from its FAP times ``bap_unit_rad`` only in frames whose BAPs animate none of
 ``neck_baps``. A parameter not sent keeps its value; the shown pose is clipped to ``range``.
 """
@@ -38,7 +40,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from retarget.avatar import Avatar
+from retarget.avatar import Avatar, JointSpec
 from retarget.exceptions import AvatarError
 from retarget.fba.conversion import fba_map
 from retarget.fba.fapu import AU_RAD
@@ -185,11 +187,7 @@ def avatar_scene(avatar: Avatar) -> dict[str, Any]:
         "clip": {"znear": float(model.vis.map.znear) * extent, "zfar": float(model.vis.map.zfar) * extent},
         "map": {
             "bap_unit_rad": AU_RAD,
-            "bap": [
-                {"joint": j.name, "qpos": j.qpos_index, "ids": [int(j.bap), *map(int, j.bap_sum)]}
-                for j in fmap.bap_joints
-                if j.bap
-            ],
+            "bap": [_bap_entry(j) for j in fmap.bap_joints if j.bap],
             "fap": [
                 {
                     "joint": fj.joint.name,
@@ -207,6 +205,19 @@ def avatar_scene(avatar: Avatar) -> dict[str, Any]:
             "neck_baps": [int(i) for i in neck],
         },
     }
+
+
+def _bap_entry(joint: JointSpec) -> dict[str, Any]:
+    """A joint's BAP map entry; ``scale`` and ``offset`` only where they are not 1 and 0."""
+    entry: dict[str, Any] = {
+        "joint": joint.name,
+        "qpos": joint.qpos_index,
+        "ids": [int(joint.bap or 0), *map(int, joint.bap_sum)],
+    }
+    if joint.bap_scale != 1.0 or joint.bap_offset != 0.0:
+        entry["scale"] = float(joint.bap_scale)
+        entry["offset"] = float(joint.bap_offset)
+    return entry
 
 
 def avatar_scene_json(avatar: Avatar) -> bytes:

@@ -14,6 +14,7 @@ for another model. The format::
     forward = "+z"       #   y = backwards, z = up on loading
     mirror = true        # the left arm mirrors the right: checked from the hinge axes
     height_m = 1.60      # optional; default measured from the geoms
+    floor = true         # raise or lower the model until its lowest point is at z = 0 (default)
 
     [arm.right]          # and [arm.left]
     hand_site = "..."    # the site the IK drives, or hand_body = "..." (+ hand_offset_m = [x, y, z],
@@ -33,6 +34,7 @@ for another model. The format::
     yaw_sum = [...]      # optional: the joints whose angles add up to FAP 49 (default: turn) ...
     pitch_sum = [...]    #   ... FAP 48 (default: nick) and roll_sum, FAP 50 (default: roll)
     face_geoms = [...]   # what a camera sees as the face (default: the head body's geoms)
+    aim_sites = [...]    # the face is measured around the mean of these (default: face geoms' centre)
 
     [body]
     collision_geoms = [...]  # the torso and head geoms the arms must stay out of
@@ -202,6 +204,7 @@ class HeadMap:
         pitch_sum: joints whose angles add up to head pitch FAP 48 (``None``: ``nick``).
         roll_sum: joints whose angles add up to head roll FAP 50 (``None``: ``roll``).
         face_geoms: what a camera sees as the face (empty: the head body's geoms).
+        aim_sites: sites the face is measured around (their mean; empty: the face geoms' centre).
     """
 
     body: str
@@ -213,6 +216,7 @@ class HeadMap:
     pitch_sum: tuple[str, ...] | None = None
     roll_sum: tuple[str, ...] | None = None
     face_geoms: tuple[str, ...] = ()
+    aim_sites: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.fap_only and (self.turn or self.nick or self.roll):
@@ -311,6 +315,8 @@ class AvatarMap:
         forward: the direction its face looks.
         mirror: the left arm mirrors the right (checked from the hinge axes on loading).
         height_m: body height [m], or ``None`` to measure it from the geoms.
+        floor: put the model's lowest point at z = 0 (feet on the floor, as the desk and the cameras
+            of a scene expect); the shipped avatar, an upper body at standing height, has ``False``.
         ready_deg: the ready pose [deg] by joint, or ``None`` to compute one.
         seeds_deg: right-arm poses [deg] tried when the IK re-seeds (the left arm mirrored).
     """
@@ -325,6 +331,7 @@ class AvatarMap:
     forward: str = WORLD_FORWARD
     mirror: bool = True
     height_m: float | None = None
+    floor: bool = True
     ready_deg: Mapping[str, float] | None = None
     seeds_deg: tuple[Mapping[str, float], ...] = ()
 
@@ -370,7 +377,7 @@ class AvatarMap:
         """
         _check_keys(data, ("model", "arm", "head", "body", "bones", "pose", "ik", "joint"), where)
         model = data.get("model", {})
-        _check_keys(model, ("name", "up", "forward", "mirror", "height_m"), f"{where} [model]")
+        _check_keys(model, ("name", "up", "forward", "mirror", "height_m", "floor"), f"{where} [model]")
         arms_table = data.get("arm", {})
         _check_keys(arms_table, SIDES, f"{where} [arm]")
         arms = {}
@@ -397,9 +404,10 @@ class AvatarMap:
         if not isinstance(joints, list):
             raise ConfigError(f"{where} [[joint]] must be an array of tables")
         height = model.get("height_m")
-        mirror = model.get("mirror", True)
-        if not isinstance(mirror, bool):
-            raise ConfigError(f"{where} [model] mirror must be true or false; got {mirror!r}")
+        mirror, floor = model.get("mirror", True), model.get("floor", True)
+        for key, value in (("mirror", mirror), ("floor", floor)):
+            if not isinstance(value, bool):
+                raise ConfigError(f"{where} [model] {key} must be true or false; got {value!r}")
         return cls(
             name=str(model.get("name", "avatar")),
             arms=arms,
@@ -410,6 +418,7 @@ class AvatarMap:
             up=str(model.get("up", WORLD_UP)),
             forward=str(model.get("forward", WORLD_FORWARD)),
             mirror=mirror,
+            floor=floor,
             height_m=None if height is None else _number(height, f"{where} [model] height_m"),
             ready_deg=_angles(pose["ready"], f"{where} [pose.ready]") if "ready" in pose else None,
             seeds_deg=tuple(_angles(s, f"{where} [[ik.seed]] #{k + 1}") for k, s in enumerate(seeds)),
@@ -422,6 +431,7 @@ class AvatarMap:
             out.append("")
         model: dict[str, Any] = {"name": self.name, "up": self.up, "forward": self.forward}
         model["mirror"] = self.mirror
+        model["floor"] = self.floor
         if self.height_m is not None:
             model["height_m"] = self.height_m
         _table(out, "model", model)
@@ -453,6 +463,8 @@ class AvatarMap:
                 head[key] = list(getattr(self.head, key))
         if self.head.face_geoms:
             head["face_geoms"] = list(self.head.face_geoms)
+        if self.head.aim_sites:
+            head["aim_sites"] = list(self.head.aim_sites)
         _table(out, "head", head)
         if self.body_geoms:
             _table(out, "body", {"collision_geoms": list(self.body_geoms)})
@@ -509,7 +521,9 @@ def _arm_from(table: Any, where: str) -> ArmMap:
 
 
 def _head_from(table: Any, where: str) -> HeadMap:
-    keys = ("body", "turn", "nick", "roll", "fap_only", "yaw_sum", "pitch_sum", "roll_sum", "face_geoms")
+    keys = (
+        "body", "turn", "nick", "roll", "fap_only", "yaw_sum", "pitch_sum", "roll_sum", "face_geoms", "aim_sites",
+    )  # fmt: skip
     _check_keys(table, keys, where)
     if "body" not in table:
         raise ConfigError(f"{where} has no body (the head's body)")
@@ -531,6 +545,7 @@ def _head_from(table: Any, where: str) -> HeadMap:
             pitch_sum=sums["pitch_sum"],
             roll_sum=sums["roll_sum"],
             face_geoms=_strings(table.get("face_geoms", ()), f"{where} face_geoms"),
+            aim_sites=_strings(table.get("aim_sites", ()), f"{where} aim_sites"),
         )
     except ConfigError as err:
         raise ConfigError(f"{where}: {err}") from err

@@ -107,6 +107,13 @@ SHIPPED_SEEDS_DEG = (
 )
 #: Folder of the maps shipped for known models (``<model file stem>.toml``).
 MAPS_DIR = "maps"
+#: Per head role, the world axis its joints turn about for a positive angle, and what that does.
+HEAD_AXES = {
+    "turn": (np.array([0.0, 0.0, 1.0]), "turn the head to its own left"),
+    "nick": (np.array([1.0, 0.0, 0.0]), "nod the head down"),
+    "roll": (np.array([0.0, -1.0, 0.0]), "lean the head to its right"),
+}
+HEAD_AXIS_COS = 0.7
 #: Smallest |cos| between a right hinge axis, mirrored, and its left partner for the mirror to hold.
 MIRROR_COS = 0.98
 #: The front camera frames the upper body: its centre this many arm reaches below the shoulders ...
@@ -146,6 +153,7 @@ def _shipped_map() -> AvatarMap:
         pitch_sum=("vc4_tilt", "skullbase_tilt"),
         roll_sum=("vc4_roll", "skullbase_roll"),
         face_geoms=FACE_SKIN_GEOMS,
+        aim_sites=("r_pupil", "l_pupil"),
     )
     seeds = tuple(
         {
@@ -164,6 +172,7 @@ def _shipped_map() -> AvatarMap:
         bones=dict(SHIPPED_BONES),
         joints=tuple(_ids_of_design(entry) for entry in design["joint"]),
         height_m=float(design["body"]["height_m"]),
+        floor=False,
         seeds_deg=seeds,
     )
 
@@ -284,21 +293,21 @@ def load_avatar_model(model_path: str | Path, avatar_map: str | Path | AvatarMap
             )
         avatar_map = found
     if isinstance(avatar_map, AvatarMap):
-        return _load_mapped(path, path.stat().st_mtime_ns, avatar_map, None)
+        return _load_mapped(path, path.stat().st_mtime_ns, avatar_map.to_toml(), "its map")
     map_path = Path(avatar_map).expanduser().resolve()
     if not map_path.is_file():
         raise ConfigError(f"avatar map not found: {avatar_map}")
-    return _load_mapped(path, path.stat().st_mtime_ns, None, (map_path, map_path.stat().st_mtime_ns))
+    load_map(map_path)  # a malformed file is reported with its name
+    return _load_mapped(path, path.stat().st_mtime_ns, map_path.read_text(encoding="utf-8"), map_path.name)
 
 
 @functools.lru_cache(maxsize=8)
-def _load_mapped(
-    path: Path, _mtime: int, amap: AvatarMap | None, map_file: tuple[Path, int] | None
-) -> Avatar:
-    if amap is None:
-        assert map_file is not None
-        amap = load_map(map_file[0])
-    where = f"{path.name} with its map" if map_file is None else f"{path.name} with {map_file[0].name}"
+def _load_mapped(path: Path, _mtime: int, map_text: str, map_name: str) -> Avatar:
+    """Load ``path`` with the map ``map_text`` (TOML; cached on the model's time and the map's text)."""
+    from retarget.resources import tomllib
+
+    amap = AvatarMap.from_dict(tomllib.loads(map_text), where=map_name)
+    where = f"{path.name} with {map_name}"
     base = _prepared_spec(path, amap, cameras=None)
     try:
         model = base.compile()
@@ -307,7 +316,7 @@ def _load_mapped(
     _check_map(model, amap, where)
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    lift = -_lowest_point(model, data)
+    lift = -_lowest_point(model, data) if amap.floor else 0.0
     lifted = _prepared_spec(path, amap, cameras=None, lift_m=lift).compile()
     cameras = _camera_poses(lifted, amap)
     spec = _prepared_spec(path, amap, cameras=cameras, lift_m=lift)
@@ -320,7 +329,7 @@ def _load_mapped(
         return _prepared_spec(path, amap, cameras=cameras, lift_m=lift)
 
     avatar = _assemble(model, amap, source=path, spec_factory=factory, height_m=None, shipped=False)
-    if amap.ready_deg is None:
+    if amap.ready_deg is None and not any(model.key(i).name == "ready" for i in range(model.nkey)):
         avatar = _with_keyframe(avatar, "ready", _computed_ready(avatar))
         logger.info("%s: no [pose.ready] in the map; computed one with the arms hanging", path.name)
     return avatar
@@ -507,20 +516,34 @@ def _check_map(model: mujoco.MjModel, amap: AvatarMap, where: str) -> None:
             )
     head = amap.head
     _require(model, "body", head.body, f"{where} [head] body")
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
     for role in ("turn", "nick", "roll"):
+        axis, sense = HEAD_AXES[role]
         for name in getattr(head, role):
-            _require(model, "joint", name, f"{where} [head] {role}")
+            j = _require(model, "joint", name, f"{where} [head] {role}")
+            if float(data.xaxis[j] @ axis) < HEAD_AXIS_COS:
+                raise AvatarError(
+                    f"{where} [head] {role}: joint {name!r} turns about {np.round(data.xaxis[j], 3).tolist()} "
+                    f"(world: x left, y back, z up); a positive {role} must {sense}, about "
+                    f"{axis.tolist()} (check [model] up/forward, or map another joint)"
+                )
     for name in head.yaw_joints + head.pitch_joints + head.roll_joints:
         _require(model, "joint", name, f"{where} [head] sums")
     for name in head.face_geoms + amap.body_geoms:
         _require(model, "geom", name, f"{where} geoms")
+    for name in head.aim_sites:
+        _require(model, "site", name, f"{where} [head] aim_sites")
     for bone, body in amap.bones.items():
         _require(model, "body", body, f"{where} [bones] {bone}")
     for entry in amap.joints:
         _require(model, "joint", entry.name, f"{where} [[joint]]")
         if entry.lever_site is not None:
             _require(model, "site", entry.lever_site, f"{where} [[joint]] {entry.name} lever_site")
-    for table, values in (("[pose.ready]", amap.ready_deg or {}), *(("[[ik.seed]]", s) for s in amap.seeds_deg)):
+    for table, values in (
+        ("[pose.ready]", amap.ready_deg or {}),
+        *(("[[ik.seed]]", s) for s in amap.seeds_deg),
+    ):
         for name in values:
             _require(model, "joint", name, f"{where} {table}")
 
@@ -716,7 +739,9 @@ def _assemble(
     return avatar
 
 
-def _pose_from_deg(model: mujoco.MjModel, base: npt.ArrayLike, values: Mapping[str, float]) -> npt.NDArray[np.float64]:
+def _pose_from_deg(
+    model: mujoco.MjModel, base: npt.ArrayLike, values: Mapping[str, float]
+) -> npt.NDArray[np.float64]:
     q = np.array(base, dtype=np.float64)
     for name, deg in values.items():
         j = model.joint(name)
@@ -826,4 +851,3 @@ def _rough_reach(model: mujoco.MjModel, amap: AvatarMap, data: mujoco.MjData) ->
         points.append(data.xpos[shoulder])
         lengths.append(sum(float(np.linalg.norm(a - b)) for a, b in zip(points, points[1:], strict=False)))
     return float(np.mean(lengths))
-

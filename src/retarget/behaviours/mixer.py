@@ -30,18 +30,6 @@ from retarget.fba.tables import NUM_FAPS, fap_by_name
 PARTS = ("right_arm", "left_arm", "head", "torso")
 
 
-def _part_of(name: str) -> str | None:
-    if name.startswith("r_"):
-        return "right_arm"
-    if name.startswith("l_"):
-        return "left_arm"
-    if name.startswith(("vc4_", "skullbase_")):
-        return "head"
-    if name.startswith(("vl3_", "vt6_")):
-        return "torso"
-    return None  # the face rig
-
-
 def _smoothstep(x: float) -> float:
     x = min(max(x, 0.0), 1.0)
     return x * x * (3.0 - 2.0 * x)
@@ -73,7 +61,7 @@ class BehaviourMixer:
         self._parts = {p: np.zeros(self.avatar.model.nq, dtype=bool) for p in PARTS}
         face = np.zeros(self.avatar.model.nq, dtype=bool)
         for joint in self.avatar.joints:
-            part = _part_of(joint.name)
+            part = joint.part  # from the avatar's map; None: the face rig (and legs)
             if part is None:
                 face[joint.qpos_index] = True
             else:
@@ -89,8 +77,10 @@ class BehaviourMixer:
         # Face FAPs the mixer sets every frame; head rotation (48-50) stays with the head layers.
         self._face_fap_mask = self._fmap.fap_mask.copy()
         self._face_fap_mask[[47, 48, 49]] = False
+        # idle head motion goes to the joints the map gives the head turn, nick and roll
         self._head = {
-            axis: self.avatar.joint(f"skullbase_{axis}").qpos_index for axis in ("torsion", "tilt", "roll")
+            axis: [j.qpos_index for j in self.avatar.head_joints(role)]
+            for axis, role in (("torsion", "turn"), ("tilt", "nick"), ("roll", "roll"))
         }
         self._eyelids = [fap_by_name(n).id - 1 for n in ("close_t_l_eyelid", "close_t_r_eyelid")]
 
@@ -160,7 +150,8 @@ class BehaviourMixer:
         q = self._rest.copy()
         turn, nick, roll = self._idle.head_deg(t_s)
         for axis, value in (("torsion", turn), ("tilt", nick), ("roll", roll)):
-            q[self._head[axis]] = math.radians(value)
+            index = self._head[axis]
+            q[index] = math.radians(value) / len(index) if len(index) > 1 else math.radians(value)
         gesture_pose, gesture_w = self._gesture_layer(t_s)
         q = q + gesture_w * (gesture_pose - q)
         if live_qpos is not None:

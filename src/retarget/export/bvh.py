@@ -48,8 +48,7 @@ from __future__ import annotations
 
 import logging
 import math
-import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -59,6 +58,7 @@ from scipy.spatial.transform import Rotation
 
 from retarget.atomic import write_text_atomic
 from retarget.avatar import Avatar
+from retarget.avatar.kinematics import geom_support, subtree_bodies
 from retarget.exceptions import AvatarError, BvhError
 
 logger = logging.getLogger(__name__)
@@ -238,9 +238,9 @@ def bvh_skeleton(avatar: Avatar, *, unit: str = "cm", rotation_order: str = "XYZ
 
     Raises:
         BvhError: unknown unit or rotation order.
-        AvatarError: the MJCF has a skeleton the BVH cannot express (a slide or free joint on a
-            skeleton body, a hinge away from its body's origin, a moving body left out between
-            two exported ones); the message names the body.
+        AvatarError: the MJCF has a skeleton the BVH cannot express (a slide joint on a skeleton
+            body, a moving body left out between two exported ones, several roots); the message
+            names the body.
     """
     if unit not in UNITS:
         raise BvhError(f"unknown BVH unit {unit!r}; units: {sorted(UNITS)}")
@@ -250,39 +250,57 @@ def bvh_skeleton(avatar: Avatar, *, unit: str = "cm", rotation_order: str = "XYZ
     data = mujoco.MjData(model)
     data.qpos[:] = model.qpos0
     mujoco.mj_kinematics(model, data)
-    bodies = _skeleton_bodies(avatar)
-    parent_of = {b: _exported_parent(model, b, bodies) for b in bodies}
+    hinges = _skeleton_hinges(avatar)
+    bodies = _skeleton_bodies(avatar, hinges)
+    parent_of = {b: _exported_parent(avatar, b, bodies) for b in bodies}
     joints: list[SkeletonJoint] = []
+    last_joint: dict[int, int] = {}  # body -> index of its last BVH joint (its frame after every hinge)
+    anchor_of: dict[int, npt.NDArray[np.float64]] = {}  # BVH joint index -> its world position at rest
     for body in bodies:
         parent = parent_of[body]
-        adr, num = int(model.body_jntadr[body]), int(model.body_jntnum[body])
-        jnt_ids = list(range(adr, adr + num))
-        _check_hinges(model, body, jnt_ids)
+        jnt_ids = hinges.get(body, [])
+        _check_hinges(avatar, body, jnt_ids)
         xmat = data.xmat[body].reshape(3, 3)
-        axes = np.array([MJCF_TO_BVH @ xmat @ model.jnt_axis[j] for j in jnt_ids]).reshape(-1, 3)
-        axes /= np.linalg.norm(axes, axis=1, keepdims=True)
-        if parent is None:
+        groups = _anchor_groups(model, jnt_ids) if jnt_ids else [[]]
+        for k, group in enumerate(groups):
+            parent_joint: int | None
+            if k:  # a further anchor of the same body: a child of its previous run
+                parent_joint = len(joints) - 1
+            else:
+                parent_joint = None if parent is None else last_joint[bodies[parent]]
+            anchor = data.xpos[body] + xmat @ (model.jnt_pos[group[0]] if group else np.zeros(3))
+            axes = np.array([MJCF_TO_BVH @ xmat @ model.jnt_axis[j] for j in group]).reshape(-1, 3)
+            if len(axes):
+                axes /= np.linalg.norm(axes, axis=1, keepdims=True)
             offset = np.zeros(3)
-        else:
-            offset = scale * MJCF_TO_BVH @ (data.xpos[body] - data.xpos[bodies[parent]])
-        is_leaf = not any(parent_of[b] == bodies.index(body) for b in bodies)
-        end_site = (
-            scale * MJCF_TO_BVH @ _end_site_mjcf(model, data, body, parent_of, bodies) if is_leaf else None
-        )
-        joints.append(
-            SkeletonJoint(
-                name=ROOT_NAME if parent is None else _hanim_joint_name(model, body, jnt_ids),
-                body=model.body(body).name,
-                parent=parent,
-                offset=offset,
-                end_site=end_site,
-                qpos_indices=tuple(int(model.jnt_qposadr[j]) for j in jnt_ids),
-                axes=axes,
+            if parent_joint is not None:
+                offset = scale * MJCF_TO_BVH @ (anchor - anchor_of[parent_joint])
+            name = ROOT_NAME if parent_joint is None else _joint_name(avatar, body, jnt_ids)
+            if k:
+                name = f"{name}_{k + 1}"
+            anchor_of[len(joints)] = anchor
+            joints.append(
+                SkeletonJoint(
+                    name=name,
+                    body=model.body(body).name,
+                    parent=parent_joint,
+                    offset=offset,
+                    end_site=None,
+                    qpos_indices=tuple(int(model.jnt_qposadr[j]) for j in group),
+                    axes=axes,
+                )
             )
-        )
+        last_joint[body] = len(joints) - 1
+    for body in bodies:  # leaf bodies close their chain with an End Site
+        if any(parent_of[b] == bodies.index(body) for b in bodies):
+            continue
+        index = last_joint[body]
+        tip = _end_site_mjcf(model, data, body, parent_of, bodies)
+        origin_shift = data.xpos[body] - anchor_of[index]
+        joints[index] = replace(joints[index], end_site=scale * MJCF_TO_BVH @ (tip + origin_shift))
     names = [j.name for j in joints]
     if len(set(names)) != len(names):
-        raise AvatarError(f"BVH joint names derived from avatar.xml's joint names repeat: {names}")
+        raise AvatarError(f"BVH joint names derived from {avatar.model_file}'s names repeat: {names}")
     root_position = scale * MJCF_TO_BVH @ data.xpos[bodies[0]]
     return BvhSkeleton(
         joints=tuple(joints),
@@ -407,64 +425,97 @@ def _closest(
     return best
 
 
-def _skeleton_bodies(avatar: Avatar) -> list[int]:
-    """Body ids of the BVH joints in depth-first order: the pelvis, then every body with a BAP hinge."""
+def _skeleton_hinges(avatar: Avatar) -> dict[int, list[int]]:
+    """Body id -> the ids of its joints the BVH carries: every joint but the face rig's (FAPs).
+
+    The carrier joints of a FAP-only head move nothing: they are left out too.
+    """
+    from retarget.avatar.avatar_map import HEAD_CARRIER_JOINTS
+
     model = avatar.model
-    bap_bodies = set()
+    carriers = set(HEAD_CARRIER_JOINTS.values())
+    out: dict[int, list[int]] = {}
     for spec in avatar.joints:
-        if spec.bap is not None:
-            bap_bodies.add(
-                int(model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, spec.name)])
-            )
-    if not bap_bodies:
-        raise AvatarError("avatar.toml maps no joint to a BAP: there is no body skeleton to write as BVH")
+        if spec.fap is not None or spec.name in carriers:
+            continue
+        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, spec.name)
+        out.setdefault(int(model.jnt_bodyid[j]), []).append(j)
+    return out
+
+
+def _skeleton_bodies(avatar: Avatar, hinges: dict[int, list[int]]) -> list[int]:
+    """Body ids of the BVH joints in depth-first order: the pelvis, then every body with a skeleton hinge."""
+    model = avatar.model
+    skeleton = set(hinges)
+    if not skeleton:
+        raise AvatarError(
+            f"{avatar.model_file} has no joint outside the face: there is no skeleton to write as BVH"
+        )
     roots = set()
-    for body in bap_bodies:
+    for body in skeleton:
         while int(model.body_parentid[body]) != 0:
             body = int(model.body_parentid[body])
         roots.add(body)
     if len(roots) != 1:
         names = sorted(model.body(b).name for b in roots)
         raise AvatarError(f"the skeleton hangs from several bodies of the world {names}; BVH has one ROOT")
-    return sorted(roots | bap_bodies)  # MuJoCo numbers bodies depth-first, parents first
+    return sorted(roots | skeleton)  # MuJoCo numbers bodies depth-first, parents first
 
 
-def _exported_parent(model: mujoco.MjModel, body: int, bodies: list[int]) -> int | None:
+def _exported_parent(avatar: Avatar, body: int, bodies: list[int]) -> int | None:
     """Index in ``bodies`` of the nearest exported ancestor; checks nothing moving lies between."""
+    model = avatar.model
     if body == bodies[0]:
         return None
     ancestor = int(model.body_parentid[body])
     while ancestor not in bodies:
         if model.body_dofnum[ancestor] > 0:
             raise AvatarError(
-                f"body {model.body(ancestor).name!r} (avatar.xml) has joints without BAPs but carries "
+                f"body {model.body(ancestor).name!r} ({avatar.model_file}) has only face joints but carries "
                 f"the skeleton body {model.body(body).name!r}: its motion would be lost in the BVH"
             )
         ancestor = int(model.body_parentid[ancestor])
     return bodies.index(ancestor)
 
 
-def _check_hinges(model: mujoco.MjModel, body: int, jnt_ids: list[int]) -> None:
+def _check_hinges(avatar: Avatar, body: int, jnt_ids: list[int]) -> None:
+    model = avatar.model
     name = model.body(body).name
     for j in jnt_ids:
         if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
             raise AvatarError(
                 f"joint {model.joint(j).name!r} of skeleton body {name!r} is not a hinge; "
-                "BVH export supports hinge joints only (avatar.xml)"
-            )
-        if np.linalg.norm(model.jnt_pos[j]) > 1e-9:
-            raise AvatarError(
-                f"hinge {model.joint(j).name!r} of body {name!r} is not at the body's origin "
-                f"(pos {model.jnt_pos[j]}); BVH joints rotate about their origin (avatar.xml)"
+                f"BVH export supports hinge joints only ({avatar.model_file})"
             )
 
 
-def _hanim_joint_name(model: mujoco.MjModel, body: int, jnt_ids: list[int]) -> str:
-    """The H-Anim joint name shared by a body's joints (``r_shoulder`` from ``r_shoulder_flexion``...)."""
-    names = [model.joint(j).name for j in jnt_ids]
-    prefix = os.path.commonprefix(names) if len(names) > 1 else (names[0] if names else "")
-    prefix = prefix[: prefix.rfind("_")] if "_" in prefix else ""
-    return prefix or model.body(body).name
+def _anchor_groups(model: mujoco.MjModel, jnt_ids: list[int]) -> list[list[int]]:
+    """A body's hinges in runs that turn about one point: one BVH joint per run.
+
+    A BVH joint rotates about its own position; MuJoCo turns a body about each hinge's anchor in
+    turn. Consecutive hinges at the same anchor are one BVH joint at that anchor; a hinge elsewhere
+    (the control-suite humanoid's ankle) starts a child joint there.
+    """
+    groups: list[list[int]] = []
+    for j in jnt_ids:
+        if groups and np.allclose(model.jnt_pos[groups[-1][0]], model.jnt_pos[j], atol=1e-12):
+            groups[-1].append(j)
+        else:
+            groups.append([j])
+    return groups
+
+
+def _joint_name(avatar: Avatar, body: int, jnt_ids: list[int]) -> str:
+    """The H-Anim joint its hinges' BAPs rotate (``r_shoulder`` for BAPs 33, 35, 37), else the body's name."""
+    from retarget.fba.tables import BAPS
+
+    model = avatar.model
+    specs = [avatar.joint(model.joint(j).name) for j in jnt_ids]
+    if specs and all(s.bap is not None for s in specs):
+        hanim = {BAPS[s.bap - 1].hanim_joint for s in specs}  # type: ignore[operator]
+        if len(hanim) == 1 and "" not in hanim:
+            return hanim.pop()
+    return model.body(body).name
 
 
 def _end_site_mjcf(
@@ -474,8 +525,14 @@ def _end_site_mjcf(
     origin = data.xpos[body]
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, model.body(body).name)
     parent = parent_of[body]
+    children = [b for b in range(body + 1, model.nbody) if int(model.body_parentid[b]) == body]
+    carried = {body}
     if site >= 0 and model.site_bodyid[site] == body:
         direction = data.site_xpos[site] - origin
+    elif len(children) == 1 and np.linalg.norm(data.xpos[children[0]] - origin) > 1e-9:
+        # a limb ending in one body without joints (the suite humanoid's ball of a hand): towards it
+        direction = data.xpos[children[0]] - origin
+        carried.update(subtree_bodies(model, children[0]))
     elif parent is not None:
         direction = origin - data.xpos[bodies[parent]]
     else:
@@ -483,31 +540,11 @@ def _end_site_mjcf(
     direction = direction / np.linalg.norm(direction)
     reach = 0.0
     for geom in range(model.ngeom):
-        if model.geom_bodyid[geom] == body:
-            reach = max(reach, _geom_support(model, data, geom, direction) - float(direction @ origin))
+        if int(model.geom_bodyid[geom]) in carried:
+            reach = max(reach, geom_support(model, data, geom, direction) - float(direction @ origin))
     if reach <= 0.0:
         raise AvatarError(f"leaf body {model.body(body).name!r} has no geometry to place its BVH End Site")
     return reach * direction
-
-
-def _geom_support(model: mujoco.MjModel, data: mujoco.MjData, geom: int, d: npt.NDArray[np.float64]) -> float:
-    """The largest d . p over the geom's points p [m] (world frame, current pose)."""
-    centre, rot, size = data.geom_xpos[geom], data.geom_xmat[geom].reshape(3, 3), model.geom_size[geom]
-    local = rot.T @ d
-    kind = model.geom_type[geom]
-    if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
-        extent = size[0]
-    elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
-        extent = abs(local[2]) * size[1] + size[0]
-    elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
-        extent = abs(local[2]) * size[1] + size[0] * math.sqrt(max(0.0, 1.0 - local[2] ** 2))
-    elif kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
-        extent = float(np.linalg.norm(size * local))
-    elif kind == mujoco.mjtGeom.mjGEOM_BOX:
-        extent = float(np.abs(local) @ size)
-    else:  # meshes and others: the bounding sphere
-        extent = float(model.geom_rbound[geom])
-    return float(d @ centre) + float(extent)
 
 
 def _numbers(values: npt.NDArray[np.float64], decimals: int) -> str:

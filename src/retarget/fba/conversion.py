@@ -1,10 +1,14 @@
-"""Avatar poses <-> MPEG-4 BAP and FAP frames, driven by the joint map of ``avatar.toml``.
+"""Avatar poses <-> MPEG-4 BAP and FAP frames, driven by the avatar map's joint ids.
 
-BAP rotations are integers in 1e-5 rad (value = round(angle_rad * 1e5)). Face joints carry FAPs:
-a slide joint moves by FAP * FAPU [m]; a hinge with a ``lever_site`` (the jaw) turns by the
-displacement of that site divided by its distance from the hinge; an angular FAP (eyeballs) is
-1e-5 rad. Head rotation FAPs 48-50 are the sum of the neck joints (vc4 + skullbase) on export and
-go to skullbase on import when the file animates no neck BAP.
+The ids come from the avatar's map (the shipped avatar's from ``avatar.toml``). BAP rotations are
+integers in 1e-5 rad (value = round(angle_rad * 1e5)); a joint of another model may carry its BAP
+with a scale and an offset (value = round(bap_scale * (angle - bap_offset) * 1e5): a joint turning
+against the BAP's axis, a T-pose shoulder). Face joints carry FAPs: a slide joint moves by
+FAP * FAPU [m]; a hinge with a ``lever_site`` (the jaw) turns by the displacement of that site
+divided by its distance from the hinge; an angular FAP (eyeballs) is 1e-5 rad. Head rotation FAPs
+48-50 are the sum of the map's neck and head joints (the shipped avatar: vc4 + skullbase) on export
+and go to the joints that carry them as ``fap_alt`` (skullbase) on import when the file animates
+no neck BAP. A model without a face to measure has no FAPU: it may carry angular FAPs only.
 
 On import, angles beyond the avatar's joint limits are clipped and counted (real files carry poses
 our avatar cannot take, e.g. VREng's 360-degree sweeps).
@@ -70,9 +74,14 @@ class FbaMap:
         self.bap_joints = tuple(j for j in avatar.joints if j.bap is not None)
         self.fap_joints = tuple(self._fap_joint(j) for j in avatar.joints if j.fap is not None)
         self.head_joints = {
-            fap: tuple(j for j in avatar.joints if j.name in (f"vc4_{axis}", f"skullbase_{axis}"))
-            for fap, axis in _HEAD_FAPS.items()
+            fap: tuple(sorted(avatar.head_sum_joints(fap), key=lambda j: j.qpos_index)) for fap in _HEAD_FAPS
         }
+        # BAPs of the neck and head joints: a frame animating one drives the neck from the BAPs
+        self.neck_bap_ids = tuple(
+            sorted(
+                {i for joints in self.head_joints.values() for j in joints for i in (j.bap, *j.bap_sum) if i}
+            )
+        )
         self.lower, self.upper = avatar.lower_upper()
         self.bap_mask = np.zeros(NUM_BAPS, dtype=bool)
         self.bap_mask[[j.bap - 1 for j in self.bap_joints]] = True  # type: ignore[operator]
@@ -81,6 +90,12 @@ class FbaMap:
         self.fap_mask[[fap - 1 for fap in _HEAD_FAPS]] = True
         # Per joint: where its value comes from on import (ids as plain ints).
         self._bap_sources = [(j.qpos_index, (int(j.bap), *j.bap_sum)) for j in self.bap_joints if j.bap]
+        # joints whose angle is not the BAP itself: qpos index -> (scale, offset [rad])
+        self._bap_affine = {
+            j.qpos_index: (j.bap_scale, j.bap_offset)
+            for j in self.bap_joints
+            if j.bap_scale != 1.0 or j.bap_offset != 0.0
+        }
         self._fap_sources = [
             (fj.joint.qpos_index, (int(fj.joint.fap or 0), *fj.joint.fap_fallback), fj.scale)
             for fj in self.fap_joints
@@ -93,6 +108,11 @@ class FbaMap:
             if joint.kind != "hinge":
                 raise FbaError(f"{joint.name} carries angular FAP {spec.name} but is a slide joint")
             return _FapJoint(joint, AU_RAD)
+        if self.avatar.fapu is None:
+            raise FbaError(
+                f"{joint.name} carries displacement FAP {spec.name} [{spec.units}], but "
+                f"{self.avatar.model_file} has no face to measure FAP units on; remove that id from the map"
+            )
         unit_m = self.avatar.fapu.unit(spec.units)
         if joint.kind == "slide":
             return _FapJoint(joint, unit_m)
@@ -119,8 +139,13 @@ class FbaMap:
         """(296,) BAP values [1e-5 rad] of a pose; :attr:`bap_mask` says which are set."""
         q = np.asarray(qpos, dtype=np.float64)
         values = np.zeros(NUM_BAPS, dtype=np.int64)
+        affine = self._bap_affine
         for j in self.bap_joints:
-            values[j.bap - 1] = round(q[j.qpos_index] / AU_RAD)  # type: ignore[operator]
+            if j.qpos_index in affine:
+                scale, offset = affine[j.qpos_index]
+                values[j.bap - 1] = round(scale * (q[j.qpos_index] - offset) / AU_RAD)  # type: ignore[operator]
+            else:
+                values[j.bap - 1] = round(q[j.qpos_index] / AU_RAD)  # type: ignore[operator]
         return values
 
     def pose_to_faps(self, qpos: npt.ArrayLike) -> npt.NDArray[np.int64]:
@@ -142,10 +167,14 @@ class FbaMap:
         """
         v = np.asarray(values, dtype=np.float64)
         m = np.asarray(mask, dtype=bool)
+        affine = self._bap_affine
         for qpos_index, ids in self._bap_sources:
             present = [i for i in ids if m[i - 1]]
             if present:
                 qpos[qpos_index] = sum(v[i - 1] for i in present) * AU_RAD
+                if qpos_index in affine:
+                    scale, offset = affine[qpos_index]
+                    qpos[qpos_index] = offset + qpos[qpos_index] / scale
 
     def apply_faps(
         self,
@@ -205,15 +234,7 @@ def animation_to_poses(
     poses = np.empty((n, avatar.model.nq))
     q = avatar.rest_qpos
     clipped = np.zeros(avatar.model.nq, dtype=np.int64)
-    neck_bap_index = np.array(
-        [
-            i - 1
-            for j in avatar.joints
-            if j.bap is not None and j.name.startswith(("vc4_", "skullbase_"))
-            for i in (j.bap, *j.bap_sum)
-        ],
-        dtype=np.intp,
-    )
+    neck_bap_index = np.array([i - 1 for i in fmap.neck_bap_ids], dtype=np.intp)
     for k in range(n):
         neck_from_baps = False
         if bap is not None:

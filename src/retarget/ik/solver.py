@@ -185,7 +185,8 @@ class HandIK:
         self.relaxed_steps = 0  # QP steps that needed a limit dropped (infeasible otherwise)
         self.backtracked_steps = 0  # steps shortened so that no arm geom entered the body
         self._site_ids = {
-            side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, self.arms.hand_site[side]) for side in SIDES
+            side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, self.arms.hand_site[side])
+            for side in SIDES
         }
         self._shoulder_ids = {
             side: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.arms.shoulder_body[side])
@@ -193,7 +194,11 @@ class HandIK:
         }
         self._fromto = np.zeros(6)
         self._side_pairs = {
-            side: [(model.geom(a).id, model.geom(b).id) for a in self.arms.arm_geoms[side] for b in self.arms.body_geoms]
+            side: [
+                (model.geom(a).id, model.geom(b).id)
+                for a in self.arms.arm_geoms[side]
+                for b in self.arms.body_geoms
+            ]
             for side in SIDES
         }
         self._clearance_pairs = [pair for side in SIDES for pair in self._side_pairs[side]]

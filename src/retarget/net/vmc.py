@@ -17,22 +17,27 @@ rotation matrix R becomes ``M R M^T`` and a quaternion ``(w, x, y, z)`` (MuJoCo 
 stay in MuJoCo's (w, x, y, z) order, multiplied with ``mujoco.mju_mulQuat``, until the message is
 built.
 
-Bones. Each mapped body's rotation relative to its parent body (from ``data.xquat`` after
-``mj_kinematics``; every body frame is aligned with the world at the rest pose) is sent as the bone's
-local rotation. VRM/Unity humanoids are normalised in a T-pose (arms horizontal) while the avatar's
-rest is the H-Anim posture (arms down), so with ``tpose=True`` (default) each arm bone b gets an
-offset ``O_b`` (the arm lowered from the T-pose: +90 deg about Z for the left arm, -90 deg for the
-right) and its local rotation is ``O_parent^-1 R_local O_b``. Without it the local rotations are
-relative to the avatar's rest pose.
+Bones. The avatar map's ``[bones]`` name the bodies (the shipped avatar's: :data:`BONE_MAP`). Each
+bone's rotation relative to its parent bone's (the nearest ancestor body that is a bone; from
+``data.xquat`` after ``mj_kinematics``) is sent as the bone's local rotation, relative to the
+rest pose: the shipped avatar's body frames are aligned with the world at rest, so there the
+rest rotation is the identity; another model's bones are corrected by their rest rotations
+(``X_b X_b0^-1``). VRM/Unity humanoids are normalised in a T-pose (arms horizontal), so with
+``tpose=True`` (default) each arm bone b (upper arm, lower arm, hand) gets an offset ``O_b``, the
+rotation from the T-pose direction to the bone's direction at rest (the shipped avatar's arms hang:
++90 deg about Z for the left arm, -90 deg for the right; a T-pose model's are the identity), and
+its local rotation is ``O_parent^-1 R_local O_b``. Without it the local rotations are relative to
+the avatar's rest pose.
 
-Blend shapes. Blink_L/Blink_R are the upper eyelid closures (joint qpos / its upper limit, from
-FAPs 19/20). The A I U E O visemes come from FAP 1 (visemes 10 A:, 12 I, 14 U, 11 e, 13 Q) weighted by
+Blend shapes. Blink_L/Blink_R are the upper eyelid closures (joint qpos / its upper limit, of the
+joints carrying FAPs 19/20; 0 on a model without them). The A I U E O visemes come from FAP 1 (visemes 10 A:, 12 I, 14 U, 11 e, 13 Q) weighted by
 ``viseme_blend / 63`` when a FAP frame is given, else A follows the jaw opening (FAP 3).
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -40,31 +45,15 @@ import numpy as np
 import numpy.typing as npt
 from pythonosc import osc_bundle, osc_bundle_builder, osc_message, osc_message_builder, udp_client
 
-from retarget.avatar import Avatar
+from retarget.avatar import BONES, Avatar
+from retarget.avatar.loading import SHIPPED_BONES
 from retarget.exceptions import RetargetError
 from retarget.net.frame import FbaFrame
 
 logger = logging.getLogger(__name__)
 
-#: avatar body -> Unity HumanBodyBones name, parents before children.
-BONE_MAP: dict[str, str] = {
-    "sacrum": "Hips",
-    "l3": "Spine",
-    "t6": "Chest",
-    "c4": "Neck",
-    "skull": "Head",
-    "l_eyeball": "LeftEye",
-    "r_eyeball": "RightEye",
-    "jaw": "Jaw",
-    "l_clavicle": "LeftShoulder",
-    "l_upperarm": "LeftUpperArm",
-    "l_forearm": "LeftLowerArm",
-    "l_hand": "LeftHand",
-    "r_clavicle": "RightShoulder",
-    "r_upperarm": "RightUpperArm",
-    "r_forearm": "RightLowerArm",
-    "r_hand": "RightHand",
-}
+#: The shipped avatar's bodies -> Unity HumanBodyBones names, parents before children (its map's [bones]).
+BONE_MAP: dict[str, str] = {body: bone for bone, body in SHIPPED_BONES.items()}
 
 #: Every Unity HumanBodyBones name (for validation by receivers and tests).
 UNITY_HUMAN_BONES = frozenset(
@@ -84,11 +73,14 @@ BLEND_SHAPES = ("Blink_L", "Blink_R", "A", "I", "U", "E", "O")
 VISEME_VOWELS = {10: "A", 12: "I", 14: "U", 11: "E", 13: "O"}
 
 _S = np.sqrt(0.5)
-#: Unity-frame offsets (w, x, y, z) of the arm bones: the rest (arms down) relative to the T-pose.
-_TPOSE_OFFSETS = {
-    **dict.fromkeys(("LeftUpperArm", "LeftLowerArm", "LeftHand"), np.array([_S, 0.0, 0.0, _S])),
-    **dict.fromkeys(("RightUpperArm", "RightLowerArm", "RightHand"), np.array([_S, 0.0, 0.0, -_S])),
+#: The arm bones that get a T-pose offset, with their direction in a T-pose (Unity frame: X = right).
+_TPOSE_DIRECTIONS = {
+    **dict.fromkeys(("LeftUpperArm", "LeftLowerArm", "LeftHand"), np.array([-1.0, 0.0, 0.0])),
+    **dict.fromkeys(("RightUpperArm", "RightLowerArm", "RightHand"), np.array([1.0, 0.0, 0.0])),
 }
+#: The bone whose joint a bone's direction points at, at rest (the hand: its IK site).
+_NEXT_BONE = {"LeftUpperArm": "LeftLowerArm", "LeftLowerArm": "LeftHand"}
+_NEXT_BONE.update({k.replace("Left", "Right"): v.replace("Left", "Right") for k, v in _NEXT_BONE.items()})
 _IDENTITY_WXYZ = np.array([1.0, 0.0, 0.0, 0.0])
 _IDENTITY_XYZW = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -141,25 +133,68 @@ class VmcPoser:
         self.tpose = tpose
         model = avatar.model
         self._data = mujoco.MjData(model)
-        self._bones: list[tuple[str, int, int, str | None]] = []
-        for body, bone in BONE_MAP.items():
-            body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
-            if body_id < 0:
-                raise VmcError(f"avatar.xml has no body {body!r} for the VMC bone {bone}; edit BONE_MAP")
+        rest = mujoco.MjData(model)
+        rest.qpos[:] = model.qpos0
+        mujoco.mj_kinematics(model, rest)
+        bones = avatar.map.bones
+        if "Hips" not in bones:
+            raise VmcError(
+                f"the avatar map of {avatar.model_file} names no Hips bone ([bones] Hips = BODY); VMC needs one"
+            )
+        bone_of = {avatar.body_id(body): bone for bone, body in bones.items()}
+        # (bone, body, parent body, parent bone, position [m], rest correction (w, x, y, z) or None)
+        self._bones: list[
+            tuple[str, int, int, str | None, npt.NDArray[np.float64], npt.NDArray[np.float64] | None]
+        ] = []
+        for bone in BONES:
+            if bone not in bones:
+                continue
+            body_id = avatar.body_id(bones[bone])
             parent_id = int(model.body_parentid[body_id])
-            parent_bone = BONE_MAP.get(model.body(parent_id).name)
-            self._bones.append((bone, body_id, parent_id, parent_bone))
-        self._eyelids = {
-            "Blink_L": avatar.joint("close_t_l_eyelid"),
-            "Blink_R": avatar.joint("close_t_r_eyelid"),
+            direct = parent_id
+            while parent_id > 0 and parent_id not in bone_of:  # the nearest ancestor that is a bone
+                parent_id = int(model.body_parentid[parent_id])
+            if bone == "Hips":
+                parent_id = direct
+            if direct == parent_id:
+                position = position_mujoco_to_unity(model.body_pos[body_id])
+            else:  # bodies between: the rest offset from the parent bone
+                position = position_mujoco_to_unity(rest.xpos[body_id] - rest.xpos[parent_id])
+            correction = None
+            if not (
+                np.array_equal(rest.xquat[body_id], _IDENTITY_WXYZ)
+                and np.array_equal(rest.xquat[parent_id], _IDENTITY_WXYZ)
+            ):
+                correction = rest.xquat[body_id].copy()
+            self._bones.append((bone, body_id, parent_id, bone_of.get(parent_id), position, correction))
+        self._rest_quat = rest.xquat.copy()
+        self._offsets = {
+            bone: _tpose_offset(bone, self._rest_direction(bone, rest))
+            for bone in _TPOSE_DIRECTIONS
+            if bone in bones
         }
-        self._jaw = avatar.joint("open_jaw")
+        faps = {j.fap: j for j in avatar.joints if j.fap is not None}
+        self._eyelids = {name: faps.get(fap) for name, fap in (("Blink_L", 19), ("Blink_R", 20))}
+        self._jaw = faps.get(3)
+
+    def _rest_direction(self, bone: str, rest: mujoco.MjData) -> npt.NDArray[np.float64]:
+        """Unity-frame direction of a bone at rest: to its next bone's joint, the hand to its IK site."""
+        avatar = self.avatar
+        start = rest.xpos[avatar.body_id(avatar.map.bones[bone])]
+        following = _NEXT_BONE.get(bone)
+        if following is not None and following in avatar.map.bones:
+            end = rest.xpos[avatar.body_id(avatar.map.bones[following])]
+        else:
+            side = "left" if bone.startswith("Left") else "right"
+            end = rest.site_xpos[avatar.model.site(avatar.hand_site(side)).id]
+        direction = position_mujoco_to_unity(end - start)
+        return direction / max(float(np.linalg.norm(direction)), 1e-12)
 
     def _offset(self, bone: str | None) -> npt.NDArray[np.float64]:
         """The bone's T-pose offset (w, x, y, z) in Unity's frame."""
         if not self.tpose or bone is None:
             return _IDENTITY_WXYZ
-        return _TPOSE_OFFSETS.get(bone, _IDENTITY_WXYZ)
+        return self._offsets.get(bone, _IDENTITY_WXYZ)
 
     def bones(self, qpos: npt.ArrayLike) -> list[BonePose]:
         """The mapped bones' local positions and rotations at pose ``qpos`` (nq,) [rad, m]."""
@@ -171,16 +206,27 @@ class VmcPoser:
         parent_inv = np.empty(4)
         offset_inv = np.empty(4)
         local = np.empty(4)
-        for bone, body_id, parent_id, parent_bone in self._bones:
-            mujoco.mju_negQuat(parent_inv, data.xquat[parent_id])
-            mujoco.mju_mulQuat(relative, parent_inv, data.xquat[body_id])
+        body_delta = np.empty(4)
+        parent_delta = np.empty(4)
+        rest_inv = np.empty(4)
+        for bone, body_id, parent_id, parent_bone, position, correction in self._bones:
+            if correction is None:  # body frames aligned with the world at rest: no correction
+                mujoco.mju_negQuat(parent_inv, data.xquat[parent_id])
+                mujoco.mju_mulQuat(relative, parent_inv, data.xquat[body_id])
+            else:  # G_b = X_b X_b0^-1, local = G_parent^-1 G_b
+                mujoco.mju_negQuat(rest_inv, self._rest_quat[body_id])
+                mujoco.mju_mulQuat(body_delta, data.xquat[body_id], rest_inv)
+                mujoco.mju_negQuat(rest_inv, self._rest_quat[parent_id])
+                mujoco.mju_mulQuat(parent_delta, data.xquat[parent_id], rest_inv)
+                mujoco.mju_negQuat(parent_inv, parent_delta)
+                mujoco.mju_mulQuat(relative, parent_inv, body_delta)
             # O_parent^-1 R_local O_bone, in Unity's frame
             mujoco.mju_negQuat(offset_inv, self._offset(parent_bone))
             mujoco.mju_mulQuat(local, offset_inv, _to_unity_wxyz(relative))
             mujoco.mju_mulQuat(local, local, self._offset(bone))
             rotation = _xyzw(local)
             rotation /= np.linalg.norm(rotation)
-            out.append(BonePose(bone, position_mujoco_to_unity(model.body_pos[body_id]), rotation))
+            out.append(BonePose(bone, position.copy(), rotation))
         return out
 
     def blend_shapes(self, qpos: npt.ArrayLike, fap: FbaFrame | None = None) -> dict[str, float]:
@@ -188,14 +234,15 @@ class VmcPoser:
         q = np.asarray(qpos, dtype=np.float64)
         values = dict.fromkeys(BLEND_SHAPES, 0.0)
         for name, joint in self._eyelids.items():
-            values[name] = float(np.clip(q[joint.qpos_index] / joint.range[1], 0.0, 1.0))
+            if joint is not None:
+                values[name] = float(np.clip(q[joint.qpos_index] / joint.range[1], 0.0, 1.0))
         if fap is not None and fap.fap_mask is not None and fap.fap_mask[0]:
             select1, select2, blend, _ = (int(v) for v in fap.viseme)  # type: ignore[union-attr]
             weight1 = min(blend, 63) / 63.0
             for select, weight in ((select1, weight1), (select2, 1.0 - weight1)):
                 if select in VISEME_VOWELS:
                     values[VISEME_VOWELS[select]] += weight
-        else:
+        elif self._jaw is not None:
             values["A"] = float(np.clip(q[self._jaw.qpos_index] / self._jaw.range[1], 0.0, 1.0))
         return {k: float(np.clip(v, 0.0, 1.0)) for k, v in values.items()}
 
@@ -216,6 +263,32 @@ class VmcPoser:
         builder.add_content(_message("/VMC/Ext/OK", [1]))
         builder.add_content(_message("/VMC/Ext/T", [float(time_s)]))
         return builder.build()
+
+
+def _snap(value: float) -> float:
+    """A quaternion component within 1e-12 of 0, +-sqrt(1/2) or +-1 set to that value exactly."""
+    for exact in (0.0, _S, 1.0):
+        if abs(abs(value) - exact) < 1e-12:
+            return math.copysign(exact, value) if exact else 0.0
+    return value
+
+
+def _tpose_offset(bone: str, rest_direction: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """The rotation (w, x, y, z) taking a bone's T-pose direction to its direction at rest.
+
+    The shipped avatar's arms hang straight down: +-90 deg about Unity's Z, exactly.
+    """
+    start = _TPOSE_DIRECTIONS[bone]
+    axis = np.cross(start, rest_direction)
+    sin, cos = float(np.linalg.norm(axis)), float(start @ rest_direction)
+    if sin < 1e-12:
+        if cos > 0:
+            return _IDENTITY_WXYZ.copy()
+        axis, sin = np.array([0.0, 0.0, 1.0]), 0.0  # opposite: half a turn about Z
+    angle = math.atan2(sin, cos)
+    axis = axis / max(float(np.linalg.norm(axis)), 1e-12)
+    quat = np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
+    return np.array([_snap(float(v)) for v in quat])
 
 
 def _message(address: str, args: list[object]) -> osc_message.OscMessage:

@@ -44,10 +44,10 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from retarget.avatar import HAND_POINT_SITES, Avatar
+from retarget.avatar import Avatar
 from retarget.config import Feedforward, PhysicsConfig, SceneConfig
 from retarget.exceptions import AvatarError, RetargetError
-from retarget.ik.model import ARM_DOFS
+from retarget.physics.mapped import mapped_physics_spec
 from retarget.physics.metrics import PhysicsMetrics
 from retarget.resources import avatar_model_dir, load_toml
 
@@ -64,7 +64,10 @@ def load_physics_model(avatar: Avatar, scene: SceneConfig | None = None) -> mujo
 
     Args:
         avatar: the kinematic avatar; the simulated one is built for its height and must have the
-            same joints in the same order (the same qpos layout).
+            same joints in the same order (the same qpos layout). A mapped avatar (another MJCF)
+            uses ``MODEL_physics.xml`` beside its model where there is one (the shipped avatar's
+            ``avatar.xml`` has ``avatar_physics.xml``), else gets its simulated body from
+            :func:`retarget.physics.mapped.mapped_physics_spec`.
         scene: the surroundings (default: none).
 
     Raises:
@@ -75,8 +78,15 @@ def load_physics_model(avatar: Avatar, scene: SceneConfig | None = None) -> mujo
     scene = scene or SceneConfig()
     design = load_toml(avatar_model_dir() / "avatar.toml")
     path = avatar_model_dir() / "avatar_physics.xml"
+    own_body = None if avatar.source is None else avatar.source.with_name(f"{avatar.source.stem}_physics.xml")
     try:
-        if avatar.height_m == float(design["body"]["height_m"]) and path.is_file():
+        if own_body is not None and own_body.is_file():  # a model shipped with its simulated body
+            path = own_body
+            spec = mujoco.MjSpec.from_file(str(path))
+        elif avatar.source is not None:
+            path = avatar.source
+            spec = mapped_physics_spec(avatar, design)
+        elif avatar.height_m == float(design["body"]["height_m"]) and path.is_file():
             spec = mujoco.MjSpec.from_file(str(path))
         else:
             spec = mujoco.MjSpec.from_string(build_avatar_xml(avatar.height_m, physics=True))
@@ -181,7 +191,7 @@ class PhysicsStage:
         names = [m.joint(j).name for j in act_joints]
         # What a released arm lets go: the joints IK drives (the shoulder girdle keeps its servo).
         self._side_mask = {
-            side: np.array([n in {f"{side[0]}_{dof}" for dof in ARM_DOFS} for n in names], dtype=bool)
+            side: np.array([n in set(avatar.map.arm(side).joints) for n in names], dtype=bool)
             for side in SIDES
         }
         lower, upper = avatar.lower_upper()
@@ -192,7 +202,7 @@ class PhysicsStage:
         self._ref_data = mujoco.MjData(m)  # the reference pose: inverse dynamics and the metrics
         self._out_data = mujoco.MjData(m)  # the simulated pose shown (metrics)
         self._rne = np.zeros(m.nv)
-        self._site = {side: m.site(HAND_POINT_SITES[side]).id for side in SIDES}
+        self._site = {side: m.site(avatar.hand_site(side)).id for side in SIDES}
         self.metrics = PhysicsMetrics(fps=fps, sides=SIDES)
         self._started = False
         self._velocity = np.zeros(len(self._act_q))
