@@ -12,6 +12,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = Path(os.environ.get("RETARGET_SHARED_DATA", REPO_ROOT.parent / "shared" / "data"))
 SHARED_REFERENCE = SHARED_DATA.parent / "reference" / "mpeg4"
+SHARED_AVATARS = SHARED_DATA.parent / "avatars" / "dm_control"
 
 
 @pytest.fixture(scope="session")
@@ -28,3 +29,12 @@ def mpeg4_reference() -> Path:
     if not SHARED_REFERENCE.is_dir():
         pytest.skip(f"MPEG-4 reference tables not found at {SHARED_REFERENCE}")
     return SHARED_REFERENCE
+
+
+@pytest.fixture(scope="session")
+def dm_control_avatars() -> Path:
+    """The ../shared/avatars/dm_control folder (dm_control's humanoids, Apache-2.0); skipped when absent."""
+    for name in ("humanoid_CMU_V2020.xml", "humanoid.xml"):
+        if not (SHARED_AVATARS / name).is_file():
+            pytest.skip(f"dm_control's {name} not found in {SHARED_AVATARS} (a fresh clone has no ../shared)")
+    return SHARED_AVATARS

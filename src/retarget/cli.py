@@ -365,6 +365,9 @@ def _cmd_avatar_check(args: argparse.Namespace) -> int:
         print(f"  found: {line}")
     for line in proposal.missing:
         print(f"  not found: {line}")
+    if proposal.map is None:
+        print("  no map: name the arms' and the head's bodies in the file yourself")
+        return 1
     if proposal.problem is not None:
         print(f"  check failed: {proposal.problem}")
         return 1

@@ -312,7 +312,7 @@ def _load_mapped(path: Path, _mtime: int, map_text: str, map_name: str) -> Avata
     try:
         model = base.compile()
     except ValueError as err:
-        raise AvatarError(f"cannot compile the avatar model {path}: {err}") from err
+        raise AvatarError(f"cannot compile the avatar model {path}: {_one_line(err)}") from err
     _check_map(model, amap, where)
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
@@ -323,7 +323,7 @@ def _load_mapped(path: Path, _mtime: int, map_text: str, map_name: str) -> Avata
     try:
         model = spec.compile()
     except ValueError as err:
-        raise AvatarError(f"cannot compile the avatar model {path} with its cameras: {err}") from err
+        raise AvatarError(f"cannot compile the avatar model {path} with its cameras: {_one_line(err)}") from err
 
     def factory() -> mujoco.MjSpec:
         return _prepared_spec(path, amap, cameras=cameras, lift_m=lift)
@@ -333,6 +333,11 @@ def _load_mapped(path: Path, _mtime: int, map_text: str, map_name: str) -> Avata
         avatar = _with_keyframe(avatar, "ready", _computed_ready(avatar))
         logger.info("%s: no [pose.ready] in the map; computed one with the arms hanging", path.name)
     return avatar
+
+
+def _one_line(err: BaseException) -> str:
+    """MuJoCo's multi-line compiler messages as one line."""
+    return "; ".join(line.strip() for line in str(err).splitlines() if line.strip())
 
 
 def _axis_vector(axis: str) -> npt.NDArray[np.float64]:
@@ -369,7 +374,7 @@ def _prepared_spec(
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except ValueError as err:
-        raise AvatarError(f"cannot read the avatar model {path}: {err}") from err
+        raise AvatarError(f"cannot read the avatar model {path}: {_one_line(err)}") from err
     rotation = world_rotation(amap.up, amap.forward)
     if not np.allclose(rotation, np.eye(3)):
         quat = _quat_of(rotation)
@@ -409,18 +414,25 @@ def _prepared_spec(
                 group=5,
             )
     if amap.head.fap_only:
+        unit = 1.0 if spec.compiler.degree else math.pi / 180.0  # the MJCF's angle unit
         carrier = spec.worldbody.add_body(name=HEAD_CARRIER_BODY, mass=1e-3, inertia=[1e-7] * 3)
-        carrier.add_joint(
-            name=HEAD_CARRIER_JOINTS["turn"], type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
-            range=[-math.pi / 2, math.pi / 2], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-        )  # fmt: skip
-        carrier.add_joint(
-            name=HEAD_CARRIER_JOINTS["nick"], type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1, 0, 0],
-            range=[-math.pi / 3, math.pi / 3], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-        )  # fmt: skip
+        for role, axis, limit_deg in (("turn", [0, 0, 1], 90.0), ("nick", [1, 0, 0], 60.0)):
+            carrier.add_joint(
+                name=HEAD_CARRIER_JOINTS[role],
+                type=mujoco.mjtJoint.mjJNT_HINGE,
+                axis=axis,
+                range=[-limit_deg * unit, limit_deg * unit],
+                limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            )
     visual = spec.visual.global_
     visual.offwidth = max(int(visual.offwidth), MIN_OFFSCREEN[0])
     visual.offheight = max(int(visual.offheight), MIN_OFFSCREEN[1])
+    # The shipped avatar's CPU-cheap quality (avatar.toml [render]): no MSAA, coarser spheres.
+    render = load_toml(avatar_model_dir() / "avatar.toml")["render"]
+    quality = spec.visual.quality
+    quality.offsamples = int(render["offsamples"])
+    quality.numslices = int(render["numslices"])
+    quality.numstacks = int(render["numstacks"])
     for name, (pos, xyaxes, fovy) in (cameras or {}).items():
         spec.worldbody.add_camera(name=name, pos=list(pos), fovy=fovy, quat=_xyaxes_quat(xyaxes))
     return spec
@@ -705,7 +717,10 @@ def _assemble(
     keyframes = {model.key(i).name: model.key(i).qpos.copy() for i in range(model.nkey)}
     if shipped and "rest" not in keyframes:
         raise AvatarError("avatar.xml has no <key name='rest'> keyframe")
-    keyframes.setdefault("rest", model.qpos0.copy())
+    if "rest" not in keyframes:  # the model's zero pose, within its joint limits
+        lower = np.where(model.jnt_limited.astype(bool), model.jnt_range[:, 0], -np.inf)
+        upper = np.where(model.jnt_limited.astype(bool), model.jnt_range[:, 1], np.inf)
+        keyframes["rest"] = np.clip(model.qpos0, lower[_qpos_joint(model)], upper[_qpos_joint(model)])
     if amap.ready_deg is not None:
         keyframes["ready"] = _pose_from_deg(model, keyframes["rest"], amap.ready_deg)
     elif "ready" not in keyframes:
@@ -737,6 +752,11 @@ def _assemble(
     if not shipped:
         avatar = replace(avatar, size_ratio=arm_length(avatar) / arm_length(load_avatar()))
     return avatar
+
+
+def _qpos_joint(model: mujoco.MjModel) -> npt.NDArray[np.intp]:
+    """The joint of each qpos entry (hinge and slide joints: one entry each)."""
+    return np.array([int(np.flatnonzero(model.jnt_qposadr == i)[0]) for i in range(model.nq)], dtype=np.intp)
 
 
 def _pose_from_deg(

@@ -139,7 +139,8 @@ def propose_map(model_path: str | Path) -> Proposal:
     try:
         model = mujoco.MjModel.from_xml_path(str(path))
     except (ValueError, OSError) as err:
-        raise AvatarError(f"cannot compile the avatar model {path}: {err}") from err
+        message = "; ".join(line.strip() for line in str(err).splitlines() if line.strip())
+        raise AvatarError(f"cannot compile the avatar model {path}: {message}") from err
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     proposal = Proposal(path, None)

@@ -221,6 +221,11 @@ def animation_to_poses(
     decoder does), the first from the rest pose. With both files, the longer sets the frame count
     and the shorter holds its last frame.
 
+    A mapped avatar (another model) whose map gives some arm's IK joints no BAP ids follows the
+    shipped avatar's hand instead: the animation is played on the shipped avatar, whose hand
+    positions, taken from its shoulder and scaled by the avatar's
+    :attr:`~retarget.avatar.Avatar.size_ratio`, are that arm's IK targets (:func:`arms_by_hands`).
+
     Returns:
         (n_frames, nq) poses [rad, m] and a report of the values clipped to joint limits.
     """
@@ -247,6 +252,12 @@ def animation_to_poses(
         shown = q.copy()
         clipped += fmap.clip(shown)
         poses[k] = shown
+    by_hands = [side for side in ("right", "left") if any(j.bap is None for j in avatar.arm_joints(side))]
+    if avatar.source is not None and by_hands:
+        from retarget.avatar import load_avatar
+
+        shipped, _ = animation_to_poses(load_avatar(), bap=bap, fap=fap)
+        poses = arms_by_hands(avatar, shipped, poses, sides=by_hands)
     report = ClipReport(
         clipped={avatar.joints[i].name: int(c) for i, c in enumerate(clipped) if c},
         frames=n,
@@ -254,6 +265,52 @@ def animation_to_poses(
     if report.total:
         logger.info("clipped %d joint values to the avatar's limits: %s", report.total, report.clipped)
     return poses, report
+
+
+def arms_by_hands(
+    avatar: Avatar,
+    shipped_poses: npt.ArrayLike,
+    poses: npt.ArrayLike,
+    *,
+    sides: tuple[str, ...] | list[str] = ("right", "left"),
+    iterations: int = 12,
+) -> npt.NDArray[np.float64]:
+    """``poses`` of a mapped avatar with the arms of ``sides`` put where the shipped avatar's hands are.
+
+    Per frame, the shipped avatar's hand position relative to its shoulder, times the avatar's
+    ``size_ratio``, from the avatar's shoulder, is that hand's IK target (warm-started from frame
+    to frame, ``iterations`` QP steps each).
+
+    Args:
+        avatar: the mapped avatar.
+        shipped_poses: (n, nq_shipped) poses of the shipped avatar.
+        poses: (n, nq) poses of ``avatar`` (their other joints are kept).
+        sides: the arms to pose.
+        iterations: IK iterations per frame.
+    """
+    from retarget.avatar import load_avatar
+    from retarget.ik import HandIK
+
+    shipped = load_avatar()
+    ref = np.asarray(shipped_poses, dtype=np.float64)
+    out = np.array(poses, dtype=np.float64)
+    ik = HandIK(avatar)
+    rest = avatar.new_data()
+    shoulders = {side: avatar.shoulder_position(rest, side) for side in sides}
+    data = mujoco.MjData(shipped.model)
+    for k, q in enumerate(ref):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(shipped.model, data)
+        targets = {
+            side: shoulders[side]
+            + avatar.size_ratio * (shipped.hand_position(data, side) - shipped.shoulder_position(data, side))
+            for side in sides
+        }
+        result = ik.solve(targets, max_iterations=iterations)
+        for side in sides:
+            index = [j.qpos_index for j in avatar.arm_joints(side)]
+            out[k, index] = result.qpos[index]
+    return out
 
 
 def poses_to_animations(

@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from retarget.avatar import ARM_DOFS, ARM_GEOMS, BODY_GEOMS, SIDES, Avatar
-from retarget.avatar.kinematics import body_geoms, subtree_bodies
+from retarget.avatar.kinematics import ancestors, body_geoms, subtree_bodies
 from retarget.exceptions import IKError
 
 __all__ = ["ARM_DOFS", "ARM_GEOMS", "BODY_GEOMS", "ArmModel", "build_arm_model", "collision_geoms"]
@@ -161,16 +161,26 @@ def build_arm_model(avatar: Avatar) -> ArmModel:
 
 
 def _weld_at(spec: mujoco.MjSpec, avatar: Avatar) -> None:
-    """Bake the rest pose of the removed joints into their bodies, where it differs from qpos0.
+    """Check that the welded joints carrying the arms are at their rest pose in the IK model.
 
-    The shipped avatar's rest is its ``qpos0``: nothing to do. A model whose ``rest`` keyframe
-    bends a welded joint would otherwise keep that joint at zero in the IK model.
+    The IK model welds every other joint at ``qpos0``. The shipped avatar's rest is its ``qpos0``;
+    another model's rest may differ where ``qpos0`` is outside a joint's limits (the CMU humanoid's
+    knees): harmless for joints that do not carry an arm.
     """
     rest = avatar.rest_qpos
     if np.array_equal(rest, avatar.model.qpos0):
         return
-    moved = [j for j in avatar.joints if rest[j.qpos_index] != avatar.model.qpos0[j.qpos_index]]
-    welded = [j.name for j in moved if j.name not in {n for s in SIDES for n in avatar.map.arm(s).joints}]
+    model = avatar.model
+    carrying = set()  # bodies whose pose moves an arm: the arms' ancestors
+    for side in SIDES:
+        carrying.update(ancestors(model, avatar.body_id(avatar.map.arm(side).shoulder)))
+    arm_joints = {n for s in SIDES for n in avatar.map.arm(s).joints}
+    moved = [j for j in avatar.joints if rest[j.qpos_index] != model.qpos0[j.qpos_index]]
+    welded = [
+        j.name
+        for j in moved
+        if j.name not in arm_joints and int(model.jnt_bodyid[model.joint(j.name).id]) in carrying
+    ]
     if welded:
         raise IKError(
             f"the rest pose of {avatar.model_file} bends joints the IK welds ({welded}); give the model "

@@ -70,3 +70,38 @@ def arm_seeds(
             aa, bb, cc = (float((v + np.pi) % (2.0 * np.pi) - np.pi) for v in (aa, bb, cc))
             seeds.append((-aa, -bb, -cc, elbow))
     return seeds
+
+
+def swivel_elbows(
+    target_from_shoulder: npt.ArrayLike,
+    *,
+    upper_arm_m: float,
+    forearm_m: float,
+    n_swivel: int = 8,
+) -> npt.NDArray[np.float64]:
+    """Elbow positions (relative to the shoulder) that put a two-segment arm's hand on a target.
+
+    The elbow lies on a circle around the shoulder-target line (law of cosines, the target moved
+    within reach); ``n_swivel`` points spread over that circle.
+
+    Args:
+        target_from_shoulder: (3,) target minus shoulder centre [m].
+        upper_arm_m: shoulder to elbow [m].
+        forearm_m: elbow to hand point with the wrist straight [m].
+        n_swivel: elbow positions.
+
+    Returns:
+        (n_swivel, 3) elbow positions from the shoulder [m].
+    """
+    p = np.asarray(target_from_shoulder, dtype=np.float64)
+    L1, L2 = upper_arm_m, forearm_m
+    r = float(np.clip(np.linalg.norm(p), abs(L1 - L2) + 1e-6, L1 + L2 - 1e-6))
+    direction = p / max(float(np.linalg.norm(p)), 1e-9)
+    alpha = float(np.arccos(np.clip((L1 * L1 + r * r - L2 * L2) / (2.0 * L1 * r), -1.0, 1.0)))
+    helper = np.array([0.0, 0.0, 1.0]) if abs(direction[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = np.cross(direction, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(direction, e1)
+    phi = 2.0 * np.pi * np.arange(n_swivel) / n_swivel
+    radial = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
+    return L1 * (np.cos(alpha) * direction + np.sin(alpha) * radial)

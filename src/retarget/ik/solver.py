@@ -24,7 +24,7 @@ from retarget.avatar import Avatar
 from retarget.avatar.kinematics import arm_reach
 from retarget.exceptions import IKError
 from retarget.ik.model import ArmModel, build_arm_model
-from retarget.ik.seeds import arm_seeds
+from retarget.ik.seeds import arm_seeds, swivel_elbows
 
 logger = logging.getLogger(__name__)
 
@@ -135,6 +135,10 @@ class IKSettings:
 
 #: Pseudo-random arm poses within the limits added to the map's seed poses (seeded per side).
 _RANDOM_SEEDS = 12
+#: Elbow positions tried by the swivel seeds of an arm without the H-Anim shoulder, and the
+#: iterations of the two-point IK that poses the arm on each.
+_SWIVEL_SEEDS = 8
+_SWIVEL_ITERATIONS = 12
 #: Axes at rest [world] of a shoulder the closed-form seeds decompose (flexion, abduct, twisting)
 #: and of the elbow: the shipped avatar's (H-Anim) arm.
 _HANIM_ARM_AXES = np.array([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
@@ -213,6 +217,31 @@ class HandIK:
             for side in SIDES
         }
         self._sides = {side: _SideState(seeds=self._seed_list(side)) for side in SIDES}
+        # the two-point IK of the swivel seeds (arms without the H-Anim shoulder)
+        self._seed_configuration = mink.Configuration(model)
+        self._seed_limit = mink.ConfigurationLimit(model=model, gain=0.95, min_distance_from_limits=0.0)
+        self._seed_tasks = {
+            side: [
+                mink.FrameTask(
+                    frame_name=body,
+                    frame_type="body",
+                    position_cost=1.0,
+                    orientation_cost=0.0,
+                    lm_damping=1e-6,
+                )
+                for body in (self.arms.elbow_body[side] or self.arms.shoulder_body[side],)
+            ]
+            + [
+                mink.FrameTask(
+                    frame_name=self.arms.hand_site[side],
+                    frame_type="site",
+                    position_cost=1.0,
+                    orientation_cost=0.0,
+                    lm_damping=1e-6,
+                )
+            ]
+            for side in SIDES
+        }
         self.reset()
 
     # -- set-up ---------------------------------------------------------------------------------
@@ -339,6 +368,39 @@ class HandIK:
             seed[:4] = flex, abd, twist, elbow  # flexion, abduct, twisting, elbow flexion
             if np.all(seed >= lo) and np.all(seed <= hi):
                 seeds.append(seed)
+        return seeds
+
+    def _swivel_seeds(self, side: str, target: npt.NDArray[np.float64]) -> list[npt.NDArray[np.float64]]:
+        """Seeds for any arm with an elbow: per swivel angle, the arm posed on elbow and hand points.
+
+        :func:`~retarget.ik.seeds.swivel_elbows` gives the elbow positions that put the hand on the
+        target; a short IK with two position tasks (elbow body, hand site) from the ready pose, joint
+        limits only, turns each into arm angles (no closed form: the shoulder axes are the model's).
+        """
+        if side not in self._lengths:
+            return []
+        L1, L2 = self._lengths[side]
+        shoulder = self.shoulder_position(side)
+        config = self._seed_configuration
+        tasks = self._seed_tasks[side]
+        start = self.arms.from_full(self.avatar.keyframe("ready"))
+        seeds = []
+        for elbow in swivel_elbows(target - shoulder, upper_arm_m=L1, forearm_m=L2, n_swivel=_SWIVEL_SEEDS):
+            tasks[0].set_target(mink.SE3.from_translation(shoulder + elbow))
+            tasks[1].set_target(mink.SE3.from_translation(target))
+            config.update(start)
+            for _ in range(_SWIVEL_ITERATIONS):
+                velocity = mink.solve_ik(
+                    configuration=config,
+                    tasks=tasks,
+                    dt=self.settings.frame_dt_s,
+                    solver=self.settings.solver,
+                    damping=1e-3,
+                    safety_break=False,
+                    limits=[self._seed_limit],
+                )
+                config.integrate_inplace(velocity, self.settings.frame_dt_s)
+            seeds.append(config.q[self.arms.side_dofs[side]].copy())
         return seeds
 
     # -- state ----------------------------------------------------------------------------------
@@ -484,21 +546,29 @@ class HandIK:
         best = (self.body_clearance(side) < margin, self._error(side, target))
         best_q = start
         iterations = 0
-        for seed in self._analytic_seeds(side, target) + self._sides[side].seeds:
-            q = start.copy()
-            q[dofs] = seed
-            self.configuration.update(q)
-            if self.body_clearance(side) < margin:
-                continue  # collision avoidance cannot pull an arm back out of the body
-            iterations += self._iterate(tasks, self.settings.reseed_iterations)
-            clearance = self.body_clearance(side)
-            if clearance < 0.0:
-                continue
-            candidate = (clearance < margin, self._error(side, target))
-            closer = candidate[1] < best[1] - tolerance
-            as_close_but_clear = candidate[1] < best[1] + tolerance and candidate[0] < best[0]
-            if closer or as_close_but_clear:
-                best, best_q = candidate, self.configuration.q.copy()
+        # The closed-form seeds (H-Anim shoulder) and the fixed ones first; an arm without the
+        # closed form tries the swivel seeds (costlier) only when those leave it off the target.
+        stages = [lambda: self._analytic_seeds(side, target) + self._sides[side].seeds]
+        if not self._closed_form[side]:
+            stages.append(lambda: self._swivel_seeds(side, target))
+        for stage in stages:
+            if best[1] <= self.settings.reseed_error_m and stage is not stages[0]:
+                break
+            for seed in stage():
+                q = start.copy()
+                q[dofs] = seed
+                self.configuration.update(q)
+                if self.body_clearance(side) < margin:
+                    continue  # collision avoidance cannot pull an arm back out of the body
+                iterations += self._iterate(tasks, self.settings.reseed_iterations)
+                clearance = self.body_clearance(side)
+                if clearance < 0.0:
+                    continue
+                candidate = (clearance < margin, self._error(side, target))
+                closer = candidate[1] < best[1] - tolerance
+                as_close_but_clear = candidate[1] < best[1] + tolerance and candidate[0] < best[0]
+                if closer or as_close_but_clear:
+                    best, best_q = candidate, self.configuration.q.copy()
         self.configuration.update(best_q)
         return iterations
 
