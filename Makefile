@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test lint bench clean web
+.PHONY: demo test test-fast lint bench clean web
 
 # The browser client (web/: three.js from npm, bundled by esbuild) is built into the package, so
 # the wheel carries it. Without npm the Python side works as before: `/` serves a small page that
@@ -19,7 +19,12 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
+# opencv-contrib-python-headless replaced opencv-python-headless (it carries the face detector's
+# cascades); both install the cv2 package, so an older venv drops the plain wheel (and the contrib
+# one, which it may have overwritten) before the install puts contrib back alone.
 $(STAMP): pyproject.toml | $(BIN)/python
+	if $(BIN)/python -m pip show -q opencv-python-headless >/dev/null 2>&1; then \
+	  $(BIN)/python -m pip uninstall --quiet -y opencv-python-headless opencv-contrib-python-headless; fi
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
@@ -28,6 +33,11 @@ demo: $(STAMP) web
 
 test: $(STAMP) web
 	$(BIN)/python -m pytest -q
+
+# The developer's quick loop: everything but the long sweeps (the `slow` marker); make test and CI
+# run those too.
+test-fast: $(STAMP) web
+	$(BIN)/python -m pytest -q -m "not slow"
 
 ifdef NPM
 web: $(WEB_BUILT)

@@ -1,4 +1,5 @@
-"""Shared fixtures: the real data in ../shared/data (skipped with a reason when absent)."""
+"""Shared fixtures: the real data in ../shared/data (skipped with a reason when absent), and the
+synthetic operator clip, rendered once per session."""
 
 from __future__ import annotations
 
@@ -38,3 +39,12 @@ def dm_control_avatars() -> Path:
         if not (SHARED_AVATARS / name).is_file():
             pytest.skip(f"dm_control's {name} not found in {SHARED_AVATARS} (a fresh clone has no ../shared)")
     return SHARED_AVATARS
+
+
+@pytest.fixture(scope="session")
+def synthetic_clip(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201 - a SyntheticClip
+    """The synthetic operator clip and its ground truth (``render_synthetic_operator``'s defaults),
+    rendered once for every test that uses it (it takes ~10 s)."""
+    from retarget.synthetic import render_synthetic_operator
+
+    return render_synthetic_operator(tmp_path_factory.mktemp("synthetic_operator"))

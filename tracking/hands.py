@@ -30,6 +30,7 @@ the candidate must lie on that hand's side of the other hand.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import numpy.typing as npt
@@ -41,7 +42,7 @@ from tracking.config import TrackerConfig
 from tracking.hand_point import HandPart, hand_point
 from tracking.initialisation import is_hand_candidate, neck_zone
 from tracking.observation import LOST_HAND, HandObservation, TargetState
-from tracking.skin import SkinConfig
+from tracking.skin import SkinClassifier
 from tracking.targets import Track, shoulder_point
 
 __all__ = ["SIDES", "HandTracks", "face_zone"]
@@ -79,6 +80,9 @@ class HandTracks:
 
     def __init__(self, config: TrackerConfig) -> None:
         self.config = config
+        # an arm that leaves the frame at its hand end: the adaptive modes report its visible end as
+        # OCCLUDED (the hand is behind the frame's edge), the paper's mode as TRACKED
+        self._cut_state = TargetState.OCCLUDED if config.skin.mode != "fixed" else TargetState.TRACKED
         self.reset()
 
     def reset(self) -> None:
@@ -120,7 +124,7 @@ class HandTracks:
         side: str,
         blob: Blob,
         head: Track,
-        skin: SkinConfig,
+        skin: SkinClassifier,
     ) -> Region | None:
         """Begin tracking a hand on a blob; returns its region (None when it has no pixel)."""
         self._frame_size = (blob_map.frame_width, blob_map.frame_height)
@@ -129,6 +133,8 @@ class HandTracks:
             return None
         part = self._hand_part(region, head, side, predicted=False)
         self.tracks[side].start(part.point, part.box, region.box, part.area_px)
+        if part.cut:
+            self.tracks[side].state = self._cut_state
         self.reported[side] = part.point
         self.roots[side] = part.root
         self.region_areas[side] = region.area_px
@@ -153,7 +159,7 @@ class HandTracks:
         matches: dict[str, HandMatch],
         head_label: int,
         head: Track,
-        skin: SkinConfig,
+        skin: SkinClassifier,
     ) -> list[Region]:
         """Update the active hands from this frame's association; returns the grown regions."""
         self._frame_size = (blob_map.frame_width, blob_map.frame_height)
@@ -184,7 +190,7 @@ class HandTracks:
         blob: Blob,
         head_label: int,
         head: Track,
-        skin: SkinConfig,
+        skin: SkinClassifier,
     ) -> Region | None:
         region = grow_region(frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), skin)
         if region.is_empty:
@@ -197,7 +203,7 @@ class HandTracks:
         if head_label and self._touches(blob_map, part.box, head_label, reach):
             regions = self._update_on_face(frame, blob_map, side, [blob.label, head_label], head, skin)
             return regions[0] if regions else region
-        self._measure(side, part, region, TargetState.TRACKED)
+        self._measure(side, part, region, self._cut_state if part.cut else TargetState.TRACKED)
         return region
 
     def _update_on_face(
@@ -207,7 +213,7 @@ class HandTracks:
         side: str,
         labels: list[int],
         head: Track,
-        skin: SkinConfig,
+        skin: SkinClassifier,
     ) -> list[Region]:
         cfg = self.config.motion
         track = self.tracks[side]
@@ -248,7 +254,7 @@ class HandTracks:
         blob_map: BlobMap,
         blob: Blob,
         head: Track,
-        skin: SkinConfig,
+        skin: SkinClassifier,
     ) -> list[Region]:
         region = grow_region(frame, blob_map, [blob.label], blob.box.expanded(blob_map.factor), skin)
         if region.is_empty:
@@ -320,8 +326,9 @@ class HandTracks:
         self.reported[side] = part.point
         if all(map(math.isfinite, part.root)):  # a compact (foreshortened) blob keeps the last body end
             self.roots[side] = part.root
-        if state is TargetState.TRACKED:
+        if state is TargetState.TRACKED or part.cut:
             track.missed = 0
+        if state is TargetState.TRACKED:
             track.ref_area_px = 0.8 * track.ref_area_px + 0.2 * part.area_px
             self.region_areas[side] = 0.8 * self.region_areas[side] + 0.2 * region.area_px
 
@@ -352,9 +359,21 @@ class HandTracks:
         blob_map: BlobMap,
         used: set[int],
         head: Track,
-        skin: SkinConfig,
+        skin: SkinClassifier,
+        *,
+        plausible: Callable[[BlobMap, Blob], bool] | None = None,
     ) -> list[Region]:
-        """Start LOST hands on unused hand-candidate blobs; returns the new hands' regions."""
+        """Start LOST hands on unused hand-candidate blobs; returns the new hands' regions.
+
+        Args:
+            frame: the frame.
+            blob_map: its blobs.
+            used: labels of blobs taken by the head and the tracked hands.
+            head: the head's track.
+            skin: the skin classifier.
+            plausible: a further test a candidate blob must pass (the adaptive modes' reach and
+                motion rules), or None.
+        """
         lost = [side for side in SIDES if not self.tracks[side].active]
         if not lost or not head.active:
             return []
@@ -365,6 +384,7 @@ class HandTracks:
             if b.label not in used
             and is_hand_candidate(b, head.box, head.ref_area_px, self.config.init)
             and not any(b.box.overlaps(s) for s in searches)
+            and (plausible is None or plausible(blob_map, b))
         ]
         if not candidates:
             return []

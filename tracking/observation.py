@@ -11,8 +11,10 @@ import math
 from dataclasses import dataclass
 
 from tracking.box import EMPTY_BOX, Box
+from tracking.exceptions import SideError
 
 __all__ = [
+    "FaceStatus",
     "HandObservation",
     "HeadObservation",
     "Observation",
@@ -46,6 +48,24 @@ class TrackerStatus(str, enum.Enum):
     """A person's head is followed (hands may be in any state)."""
 
 
+class FaceStatus(str, enum.Enum):
+    """What a user should know about the face the tracker sees (or does not see)."""
+
+    OK = "ok"
+    """A face was found and is large, bright and inside the frame enough to track."""
+    NO_FACE = "no_face"
+    """No face found (the tracker is searching)."""
+    TOO_SMALL = "too_small"
+    """A face is tracked but narrower than ``face.min_face_px``: move closer or film at a higher
+    resolution."""
+    TOO_DARK = "too_dark"
+    """A face is tracked but its skin is darker than ``face.min_face_luma``: add light."""
+    AT_BORDER = "at_border"
+    """The face is partly out of the frame: centre the person in the view."""
+    UNCHECKED = "unchecked"
+    """A head is tracked by colour alone (fixed skin mode, or auto before a face was detected)."""
+
+
 @dataclass(frozen=True)
 class HandObservation:
     """One hand in one frame.
@@ -75,13 +95,26 @@ class HeadObservation:
 
     Attributes:
         box: head bounding box [px]; ``EMPTY_BOX`` when LOST.
-        face_center_px: mean of the face's skin pixels (x, y) [px]; NaN when LOST.
+        face_center_px: the face's centre (x, y) [px]: the centre of the face detector's box,
+            carried from frame to frame by the face skin's motion (adaptive skin modes), or the mean
+            of the face's skin pixels (fixed mode, or before the detector saw the face); NaN when
+            LOST.
         state: how the box was obtained.
+        skin_center_px: mean of the face's skin pixels (x, y) [px], the head point of the paper's
+            mode; the avatar mapping calibrates with it (its counterpart on the avatar is the mean
+            of the face skin a camera sees). NaN when LOST.
     """
 
     box: Box = EMPTY_BOX
     face_center_px: tuple[float, float] = NAN_POINT
     state: TargetState = TargetState.LOST
+    skin_center_px: tuple[float, float] = NAN_POINT
+
+    @property
+    def skin_centre(self) -> tuple[float, float]:
+        """The mean of the face's skin pixels [px] (``face_center_px`` where none was recorded)."""
+        x, _ = self.skin_center_px
+        return self.skin_center_px if math.isfinite(x) else self.face_center_px
 
 
 LOST_HAND = HandObservation()
@@ -106,6 +139,8 @@ class Observation:
         nick_rate_deg: change of nick in this frame [deg/frame].
         num_features: facial features tracked in this frame [-].
         frame_size: (width, height) of the frame [px].
+        face_status: what is known of the face: found and fine, not found, too small, too dark,
+            partly out of view, or not checked (colour-only tracking).
     """
 
     frame_index: int
@@ -120,6 +155,7 @@ class Observation:
     nick_rate_deg: float = 0.0
     num_features: int = 0
     frame_size: tuple[int, int] = (0, 0)
+    face_status: FaceStatus = FaceStatus.NO_FACE
 
     @property
     def found(self) -> bool:
@@ -132,4 +168,4 @@ class Observation:
             return self.right_hand
         if side == "left":
             return self.left_hand
-        raise ValueError(f"unknown hand side {side!r}; valid: ['right', 'left']")
+        raise SideError(f"unknown hand side {side!r}; valid: ['right', 'left']")

@@ -81,6 +81,7 @@ def run_demo(
     render: bool = True,
     avatar: Avatar | None = None,
     bvh_skeleton: TargetSkeleton | None = None,
+    clip: SyntheticClip | None = None,
 ) -> DemoReport:
     """Make the synthetic clip in ``out_dir/input``, run the pipeline into ``out_dir``, score it.
 
@@ -90,24 +91,34 @@ def run_demo(
         render: write the videos.
         avatar: the avatar driven (default: the shipped one, which is also the operator).
         bvh_skeleton: write ``animation.bvh`` on this skeleton (``--bvh-skeleton``).
+        clip: a synthetic operator clip already rendered (its defaults) to use instead.
     """
     out = Path(out_dir)
     operator = load_avatar()
     target = avatar or operator
     say = progress or (lambda _line: None)
-    say("rendering the synthetic operator clip ...")
-    clip = render_synthetic_operator(out / "input", avatar=operator)
+    if clip is None:
+        say("rendering the synthetic operator clip ...")
+        clip = render_synthetic_operator(out / "input", avatar=operator)
     say(f"running the pipeline on {clip.video} ({clip.frames} frames) on {target.name} ...")
     config = RunConfig(camera=synthetic_camera_config(operator))
-    extra = {} if bvh_skeleton is None else {"bvh_skeleton": bvh_skeleton}
-    result = run(clip.video, out, config=config, avatar=target, render=render, **extra)
+    result = run(
+        clip.video,
+        out,
+        config=config,
+        avatar=target,
+        render=render,
+        keep_frames=True,
+        bvh_skeleton=bvh_skeleton,
+    )
     with open(clip.ground_truth, newline="") as f:
         truth = list(csv.DictReader(f))
     hand_errors: dict[str, list[float]] = {side: [] for side in SIDES}
     by_segment: dict[str, dict[str, list[float]]] = {}
     turn_errors, nick_errors = [], []
     turn_joints, nick_joints = target.head_joints("turn"), target.head_joints("nick")
-    for pose, qpos, row in zip(result.pose_frames, result.poses, truth, strict=False):
+    poses = result.poses if result.poses is not None else np.empty((0, target.model.nq))  # keep_frames
+    for pose, qpos, row in zip(result.pose_frames, poses, truth, strict=False):
         if row["present"] != "1":
             continue
         data = target.new_data(qpos)

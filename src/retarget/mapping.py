@@ -45,6 +45,7 @@ from retarget.avatar.kinematics import body_geoms
 from retarget.camera import SimplifiedCamera, reproject_to_plane
 from retarget.config import CameraConfig, MappingConfig
 from retarget.exceptions import AvatarError
+from tracking.observation import TargetState
 
 logger = logging.getLogger(__name__)
 
@@ -145,6 +146,15 @@ def avatar_face_centre(avatar: Avatar) -> npt.NDArray[np.float64]:
     return np.array(_face_skin(avatar)[:3])
 
 
+def _skin_centre(head) -> tuple[float, float]:  # noqa: ANN001 - a tracking.HeadObservation
+    """The head's face-skin centre: what :func:`avatar_face_centre` is the avatar's counterpart of.
+
+    The tracker's ``face_center_px`` is the face detector's centre in its adaptive modes (nearer the
+    nose); the calibration compares like with like.
+    """
+    return getattr(head, "skin_centre", head.face_center_px)
+
+
 def avatar_face_width(avatar: Avatar) -> float:
     """Apparent width of the avatar's face skin, ears included [m] (see :func:`avatar_face_height`)."""
     return _face_skin(avatar)[4]
@@ -205,8 +215,8 @@ class OperatorMapping:
     def observe(self, obs) -> None:  # noqa: ANN001 - a tracking.Observation
         """Feed one frame's head (if the tracker has one) to the calibration."""
         head = obs.head
-        if head.state.value != "lost":
-            self.observe_head(head.face_center_px, float(head.box.x1 - head.box.x0), float(obs.timestamp_s))
+        if head.state is not TargetState.LOST:
+            self.observe_head(_skin_centre(head), float(head.box.x1 - head.box.x0), float(obs.timestamp_s))
 
     def observe_head(self, face_px: npt.ArrayLike, head_width_px: float, t_s: float) -> None:
         """Feed a tracked face centre and head-box width [px] while calibrating.

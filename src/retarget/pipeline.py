@@ -13,7 +13,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections import defaultdict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -24,11 +23,13 @@ from retarget.config import RunConfig
 from retarget.filters import GateDecision, OneEuroFilter, OutlierGate
 from retarget.ik import HandIK, HandStatus, IKResult
 from retarget.mapping import OperatorMapping
+from retarget.stats import Reservoir
+from tracking.observation import TargetState
 
 logger = logging.getLogger(__name__)
 
 SIDES = ("right", "left")
-_USABLE_STATES = ("tracked", "occluded", "predicted")
+_USABLE_STATES = frozenset({TargetState.TRACKED, TargetState.OCCLUDED, TargetState.PREDICTED})
 
 
 @dataclass(frozen=True)
@@ -56,20 +57,23 @@ class PoseFrame:
 
 @dataclass
 class StageTimer:
-    """Accumulates per-stage wall time [ms] per frame."""
+    """Per-stage wall time [ms] per frame, in bounded memory (:class:`retarget.stats.Reservoir`)."""
 
-    samples: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    samples: dict[str, Reservoir] = field(default_factory=dict)
 
     def add(self, stage: str, seconds: float) -> None:
         """Record one frame's time of a stage."""
-        self.samples[stage].append(seconds * 1e3)
+        reservoir = self.samples.get(stage)
+        if reservoir is None:
+            reservoir = self.samples[stage] = Reservoir()
+        reservoir.add(seconds * 1e3)
 
     def summary(self) -> dict[str, dict[str, float]]:
-        """Median and p90 [ms] per stage."""
+        """Median and p90 [ms] per stage (exact up to 4096 frames, then from a uniform sample)."""
         return {
-            stage: {"median_ms": float(np.median(v)), "p90_ms": float(np.percentile(v, 90))}
-            for stage, v in self.samples.items()
-            if v
+            stage: {"median_ms": r.percentile(50), "p90_ms": r.percentile(90)}
+            for stage, r in self.samples.items()
+            if r.count
         }
 
 
@@ -112,10 +116,10 @@ class Pipeline:
         targets: dict[str, npt.NDArray[np.float64] | None] = {}
         status: dict[str, str] = {}
         # a lost head has a NaN face centre and an empty box: hand_target keeps the hand plane
-        face_px, head_width = obs.head.face_center_px, obs.head.box.width
+        face_px, head_width = obs.head.skin_centre, obs.head.box.width
         for side in SIDES:
             hand = obs.right_hand if side == "right" else obs.left_hand
-            usable = hand.state.value in _USABLE_STATES and all(math.isfinite(v) for v in hand.point_px)
+            usable = hand.state in _USABLE_STATES and all(math.isfinite(v) for v in hand.point_px)
             point, decision = self._gates[side](np.array(hand.point_px) if usable else None, t)
             if point is None or decision is GateDecision.LOST:
                 self._filters[side].reset()
@@ -173,7 +177,7 @@ class Pipeline:
 
     def _head_angles(self, obs, t: float) -> tuple[float, float]:  # noqa: ANN001
         raw = np.array([obs.turn_deg, obs.nick_deg], dtype=np.float64)
-        if not np.all(np.isfinite(raw)) or obs.head.state.value not in _USABLE_STATES:
+        if not np.all(np.isfinite(raw)) or obs.head.state not in _USABLE_STATES:
             raw = np.zeros(2)  # no head: back to centre, smoothly (the filter keeps it continuous)
         turn, nick = self._head_filter(raw, t)
         turn_lo, turn_hi = self._range_deg("turn")
