@@ -91,7 +91,9 @@ def _sole_height(avatar, data) -> float:
             for dy in np.linspace(-0.2, 0.2, 41):
                 start = np.array([foot[0] + dx, foot[1] + dy, -1.0])
                 # flg_static=0: the world's geoms (a floor) are not hit
-                dist = mujoco.mj_ray(avatar.model, data, start, np.array([0.0, 0.0, 1.0]), None, 0, -1, geomid)
+                dist = mujoco.mj_ray(
+                    avatar.model, data, start, np.array([0.0, 0.0, 1.0]), None, 0, -1, geomid
+                )
                 if dist >= 0:
                     lowest = min(lowest, start[2] + dist)
     return float(lowest)
@@ -210,7 +212,9 @@ def test_an_unreachable_target_is_clamped_to_the_reach_sphere(cmu):
     for _ in range(30):
         result = ik.solve({"right": shoulder + 3.0 * direction})
     hand = result.hands["right"]
-    np.testing.assert_allclose(hand.target, shoulder + ik.settings.reach_margin * ik.reach_m["right"] * direction)
+    np.testing.assert_allclose(
+        hand.target, shoulder + ik.settings.reach_margin * ik.reach_m["right"] * direction
+    )
     assert np.linalg.norm(hand.position - hand.target) < 5e-3
 
 
@@ -221,7 +225,9 @@ def test_an_unreachable_target_is_clamped_to_the_reach_sphere(cmu):
 def test_the_simulated_body_follows_the_ik_and_keeps_out_of_itself(avatars, name):
     avatar = avatars[name]
     stage, ik = PhysicsStage(avatar, fps=25.0), HandIK(avatar)
-    assert stage.model.nu == len([j for j in avatar.joints if j.fap is None and not j.name.startswith("retarget_")])
+    assert stage.model.nu == len(
+        [j for j in avatar.joints if j.fap is None and not j.name.startswith("retarget_")]
+    )
     data = avatar.new_data(avatar.keyframe("ready"))
     start = {s: avatar.hand_position(data, s) for s in SIDES}
     for k in range(75):  # 3 s: each hand draws a slow circle in front of the body
@@ -281,7 +287,9 @@ def test_bvh_of_a_mapped_model_matches_its_kinematics(avatars, name, tmp_path):
         assert {"right_foot", "right_foot_2"} <= set(motion.names)
 
 
-@pytest.mark.skipif(shutil.which("blender") is None, reason="blender is not on PATH (apt-get install blender)")
+@pytest.mark.skipif(
+    shutil.which("blender") is None, reason="blender is not on PATH (apt-get install blender)"
+)
 @pytest.mark.parametrize("name", MODELS)
 def test_blender_imports_the_bvh_of_a_mapped_model(avatars, name, tmp_path):
     avatar = avatars[name]
@@ -294,7 +302,9 @@ def test_blender_imports_the_bvh_of_a_mapped_model(avatars, name, tmp_path):
     assert result.returncode == 0 and out.is_file(), result.stdout[-3000:] + result.stderr[-3000:]
     dump = json.loads(out.read_text())
     skeleton = bvh_skeleton(avatar)
-    parents = {j.name: (skeleton.joints[j.parent].name if j.parent is not None else None) for j in skeleton.joints}
+    parents = {
+        j.name: (skeleton.joints[j.parent].name if j.parent is not None else None) for j in skeleton.joints
+    }
     assert {b["name"]: b["parent"] for b in dump["bones"]} == parents
     expected = _joint_points(avatar, skeleton, poses[[0, 5]])
     for f, frame in enumerate(dump["frames"]):
@@ -416,26 +426,59 @@ def _map_text(dm_control_avatars, edit) -> str:
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (lambda t: t.replace('"headrx"]', '"head_nod"]', 1), r"joint 'head_nod' does not exist; joints in the model: \["),
-        (lambda t: t.replace('hand_body = "rhand"', 'hand_site = "rpalm"'), r"site 'rpalm' does not exist; sites"),
         (
-            lambda t: t.replace('"rhumerusrz", "rhumerusry", "rhumerusrx", ', "").replace(', "rhandrz", "rhandrx"', ""),
-            r"cannot reach: its joints move the hand in 2 direction\(s\) only",
+            lambda t: t.replace('"headrx"]', '"head_nod"]', 1),
+            r"joint 'head_nod' does not exist; joints in the model: \[",
+        ),
+        (
+            lambda t: t.replace('hand_body = "rhand"', 'hand_site = "rpalm"'),
+            r"site 'rpalm' does not exist; sites",
+        ),
+        # the elbow alone moves the hand point on a circle; the forearm twist (rwristry) turns it
+        # about its own axis, on which the hand point lies: one direction
+        (
+            lambda t: t.replace('"rhumerusrz", "rhumerusry", "rhumerusrx", ', "").replace(
+                ', "rhandrz", "rhandrx"', ""
+            ),
+            r"\['rradiusrx', 'rwristry'\] cannot reach: its joints move the hand in 1 direction\(s\) only",
+        ),
+        # the elbow and the wrist's flexion, about parallel axes: a planar chain, two directions
+        (
+            lambda t: t.replace('"rhumerusrz", "rhumerusry", "rhumerusrx", ', "").replace(
+                '"rwristry", "rhandrz", ', ""
+            ),
+            r"\['rradiusrx', 'rhandrx'\] cannot reach: its joints move the hand in 2 direction\(s\) only",
         ),
         (
             lambda t: t.replace('"lhumerusrz", "lhumerusry"', '"lhumerusry", "lhumerusrz"'),
             r"hinge axes of 'rhumerusrz' .* and 'lhumerusry' .* make the mirror ambiguous",
         ),
-        (lambda t: t.replace('"lradiusrx", "lwristry"', '"lradiusrx", "rwristry"'), r"'rwristry' does not move the hand"),
-        (lambda t: t.replace('turn = ["headry"]', 'turn = ["headrx"]'), r"a positive turn must turn the head to its own left"),
+        (
+            lambda t: t.replace('"lradiusrx", "lwristry"', '"lradiusrx", "rwristry"'),
+            r"'rwristry' does not move the hand",
+        ),
+        (
+            lambda t: t.replace('turn = ["headry"]', 'turn = ["headrx"]'),
+            r"a positive turn must turn the head to its own left",
+        ),
     ],
 )
 def test_a_map_that_does_not_fit_the_model_is_one_line(dm_control_avatars, tmp_path, capsys, edit, message):
     bad = tmp_path / "bad.toml"
     bad.write_text(_map_text(dm_control_avatars, edit))
     model = dm_control_avatars / "humanoid_CMU_V2020.xml"
-    err = _cli_error(capsys, ["play", str(REPO / "src/retarget/gestures/greeting.bap"), "--avatar", str(model),
-                              "--avatar-map", str(bad), "--out", str(tmp_path / "x.mp4")])  # fmt: skip
+    greeting = str(REPO / "src/retarget/gestures/greeting.bap")
+    argv = [
+        "play",
+        greeting,
+        "--avatar",
+        str(model),
+        "--avatar-map",
+        str(bad),
+        "--out",
+        str(tmp_path / "x.mp4"),
+    ]
+    err = _cli_error(capsys, argv)
     assert err.startswith("retarget: error: ") and __import__("re").search(message, err), err
 
 

@@ -206,6 +206,7 @@ class HandIK:
             for side in SIDES
         }
         self._clearance_pairs = [pair for side in SIDES for pair in self._side_pairs[side]]
+        self._geom_side = {model.geom(g).id: side for side in SIDES for g in self.arms.arm_geoms[side]}
         self.reach_m = self._arm_reach()
         self._closed_form = {side: self._has_hanim_shoulder(side) for side in SIDES}
         self._lengths = self._segment_lengths()
@@ -283,8 +284,11 @@ class HandIK:
         return list(self.arms.side_joints[side])
 
     def _seed_list(self, side: str) -> list[npt.NDArray[np.float64]]:
-        """The map's seed poses (given for the right arm; the left mirrored; none: the ready pose),
-        then random ones."""
+        """The map's seed poses, then random ones.
+
+        The map gives them for the right arm; the left takes them mirrored; a map without any
+        gives its ready pose.
+        """
         model = self.arms.model
         names = self.arms.side_joints[side]
         lo = model.jnt_range[[model.joint(n).id for n in names], 0]
@@ -461,34 +465,44 @@ class HandIK:
                 break
         return done
 
-    def _penetrating(self) -> bool:
-        """True when a forearm/hand geom overlaps the body.
+    def _penetrating_sides(self) -> set[str]:
+        """The arms with a forearm/hand geom overlapping the body now.
 
         MuJoCo's collision filter pairs exactly the arm and body geoms (their contype/conaffinity
-        in the MJCF).
+        in the MJCF), so every contact has one arm geom.
         """
-        mujoco.mj_collision(self.arms.model, self.configuration.data)
-        return self.configuration.data.ncon > 0
+        data = self.configuration.data
+        mujoco.mj_collision(self.arms.model, data)
+        geoms = np.concatenate([data.contact.geom1[: data.ncon], data.contact.geom2[: data.ncon]])
+        return {self._geom_side[g] for g in geoms.tolist() if g in self._geom_side}
 
     def _step(self, velocity: npt.NDArray[np.float64]) -> None:
-        """Integrate one QP step; halve it until no arm geom ends inside the body.
+        """Integrate one QP step; halve an arm's part of it until none of its geoms ends inside the body.
 
         The collision limit is linear and acts only on pairs already within its detection
         distance, so a long step can tunnel into the torso; this backtracking makes that impossible.
+        Each arm backs off alone: an arm pressed against the body (a target behind the hip) does
+        not hold the other one still.
         """
         dt = self.settings.frame_dt_s
         start = self.configuration.q.copy()
         self.configuration.integrate_inplace(velocity, dt)
-        if not self._penetrating():
+        entering = self._penetrating_sides()
+        if not entering:
             return
-        for fraction in (0.5, 0.25, 0.125, 0.0625):
-            self.configuration.update(start)
-            self.configuration.integrate_inplace(velocity, dt * fraction)
-            if not self._penetrating():
-                self.backtracked_steps += 1
-                return
-        self.configuration.update(start)
         self.backtracked_steps += 1
+        scaled = velocity.copy()
+        for fraction in (0.5, 0.25, 0.125, 0.0625, 0.0):
+            for side in entering:
+                dofs = self.arms.side_dofs[side]
+                scaled[dofs] = fraction * velocity[dofs]
+            self.configuration.update(start)
+            self.configuration.integrate_inplace(scaled, dt)
+            now = self._penetrating_sides()
+            if not now:
+                return
+            entering |= now
+        self.configuration.update(start)
 
     def _solve_qp(self, tasks: list[mink.Task]) -> npt.NDArray[np.float64]:
         """One mink QP step; when the limits conflict, drop the velocity limit, then collisions.
