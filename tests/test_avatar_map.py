@@ -115,7 +115,10 @@ def _shipped_dict() -> dict:
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (lambda d: d["model"].update(colour="red"), r"unknown key\(s\) \['colour'\] in .* \[model\]; valid keys"),
+        (
+            lambda d: d["model"].update(colour="red"),
+            r"unknown key\(s\) \['colour'\] in .* \[model\]; valid keys",
+        ),
         (lambda d: d["arm"].pop("left"), r"has no \[arm.left\]"),
         (lambda d: d["bones"].update(LeftWing="l_upperarm"), r"unknown bone\(s\) \['LeftWing'\]"),
         (lambda d: d["model"].update(up="+w"), r"up = '\+w' is not an axis; axes: \['\+x'"),
@@ -125,7 +128,10 @@ def _shipped_dict() -> dict:
         (lambda d: d["joint"][0].update(bap=400), r"joint 'vl3_tilt': bap ids must be 1-296; got \[400\]"),
         (lambda d: d["arm"]["right"].update(hand_body="r_hand"), r"exactly one of hand_site and hand_body"),
         (lambda d: d["arm"]["right"].update(joints=[]), r"needs the joints the IK may move"),
-        (lambda d: d["pose"].update(ready={"r_elbow_flexion": "bent"}), r"must be a finite number; got 'bent'"),
+        (
+            lambda d: d["pose"].update(ready={"r_elbow_flexion": "bent"}),
+            r"must be a finite number; got 'bent'",
+        ),
     ],
 )
 def test_malformed_maps_say_what_is_wrong(edit, message):
@@ -137,7 +143,9 @@ def test_malformed_maps_say_what_is_wrong(edit, message):
 
 
 def test_bones_are_unity_humanbodybones_in_parent_order():
-    assert BONES[0] == "Hips" and BONES.index("LeftUpperArm") < BONES.index("LeftLowerArm") < BONES.index("LeftHand")
+    assert BONES[0] == "Hips" and BONES.index("LeftUpperArm") < BONES.index("LeftLowerArm") < BONES.index(
+        "LeftHand"
+    )
     assert set(shipped_map().bones) <= set(BONES)
     with pytest.raises(ConfigError, match="unknown side 'middle'"):
         shipped_map().arm("middle")

@@ -129,8 +129,10 @@ def face_geom_ids(avatar: Avatar) -> list[int]:
 
 
 def face_aim_point(avatar: Avatar, data: mujoco.MjData) -> npt.NDArray[np.float64]:
-    """Where the face measurement aims [m]: between the map's aim sites (the eyes), else the face
-    geoms' centre."""
+    """Where the face measurement aims [m].
+
+    Between the map's aim sites (the eyes), else the face geoms' centre.
+    """
     sites = avatar.map.head.aim_sites
     if sites:
         return np.mean([avatar.site_position(data, s) for s in sites], axis=0)

@@ -522,7 +522,8 @@ def _arm_from(table: Any, where: str) -> ArmMap:
 
 def _head_from(table: Any, where: str) -> HeadMap:
     keys = (
-        "body", "turn", "nick", "roll", "fap_only", "yaw_sum", "pitch_sum", "roll_sum", "face_geoms", "aim_sites",
+        "body", "turn", "nick", "roll", "fap_only", "yaw_sum", "pitch_sum", "roll_sum", "face_geoms",
+        "aim_sites",
     )  # fmt: skip
     _check_keys(table, keys, where)
     if "body" not in table:

@@ -28,8 +28,6 @@ from retarget.avatar.avatar_map import (
     HEAD_CARRIER_BODY,
     HEAD_CARRIER_JOINTS,
     SIDES,
-    WORLD_FORWARD,
-    WORLD_UP,
     ArmMap,
     AvatarMap,
     HeadMap,
@@ -323,7 +321,9 @@ def _load_mapped(path: Path, _mtime: int, map_text: str, map_name: str) -> Avata
     try:
         model = spec.compile()
     except ValueError as err:
-        raise AvatarError(f"cannot compile the avatar model {path} with its cameras: {_one_line(err)}") from err
+        raise AvatarError(
+            f"cannot compile the avatar model {path} with its cameras: {_one_line(err)}"
+        ) from err
 
     def factory() -> mujoco.MjSpec:
         return _prepared_spec(path, amap, cameras=cameras, lift_m=lift)
@@ -536,7 +536,8 @@ def _check_map(model: mujoco.MjModel, amap: AvatarMap, where: str) -> None:
             j = _require(model, "joint", name, f"{where} [head] {role}")
             if float(data.xaxis[j] @ axis) < HEAD_AXIS_COS:
                 raise AvatarError(
-                    f"{where} [head] {role}: joint {name!r} turns about {np.round(data.xaxis[j], 3).tolist()} "
+                    f"{where} [head] {role}: joint {name!r} turns about "
+                    f"{np.round(data.xaxis[j], 3).tolist()} "
                     f"(world: x left, y back, z up); a positive {role} must {sense}, about "
                     f"{axis.tolist()} (check [model] up/forward, or map another joint)"
                 )

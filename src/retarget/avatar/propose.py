@@ -44,7 +44,10 @@ _PARTS_FOR_SIDE_PREFIX = tuple(w for words in PART_WORDS.values() for w in words
 
 
 def name_words(name: str) -> list[str]:
-    """Lower-case words of a name: split at non-letters and case changes (``LeftForeArm`` -> left, fore, arm)."""
+    """Lower-case words of a name, split at non-letters and case changes.
+
+    ``LeftForeArm`` -> left, fore, arm.
+    """
     name = name.rsplit(":", 1)[-1]
     spaced = re.sub(r"([a-z])([A-Z])", r"\1 \2", name)
     words = [w.lower() for w in re.split(r"[^A-Za-z]+", spaced) if w]
@@ -189,7 +192,8 @@ def propose_map(model_path: str | Path) -> Proposal:
         landmarks[side] = {"upper": upper, "hand": hand}
         found_hand = arm_kw.get("hand_site") or f"body {arm_kw['hand_body']}"
         proposal.found.append(
-            f"{side} arm: {model.body(upper).name} .. {model.body(hand).name}, joints {joints}, hand {found_hand}"
+            f"{side} arm: {model.body(upper).name} .. {model.body(hand).name}, joints {joints}, "
+            f"hand {found_hand}"
         )
         if lower is None:
             proposal.missing.append(f"the {side} elbow body (forearm/radius/elbow)")
@@ -259,14 +263,17 @@ def propose_map(model_path: str | Path) -> Proposal:
     else:
         head_map = HeadMap(body=model.body(head).name, fap_only=True)
         proposal.missing.append(
-            f"head joints turning it to its left and nodding it down on {model.body(head).name!r}: a FAP-only head"
+            "head joints turning it to its left and nodding it down on "
+            f"{model.body(head).name!r}: a FAP-only head"
         )
     bones = {"Hips": model.body(root).name, "Head": model.body(head).name}
     if first(None, "neck") is not None:
         bones["Neck"] = model.body(first(None, "neck")).name  # type: ignore[arg-type]
     for side, prefix in (("left", "Left"), ("right", "Right")):
-        for part, bone in (("clavicle", "Shoulder"), ("upper_arm", "UpperArm"), ("lower_arm", "LowerArm"),
-                           ("hand", "Hand"), ("upper_leg", "UpperLeg"), ("lower_leg", "LowerLeg"), ("foot", "Foot")):  # fmt: skip
+        for part, bone in (
+            ("clavicle", "Shoulder"), ("upper_arm", "UpperArm"), ("lower_arm", "LowerArm"), ("hand", "Hand"),
+            ("upper_leg", "UpperLeg"), ("lower_leg", "LowerLeg"), ("foot", "Foot"),
+        ):  # fmt: skip
             b = first(side, part)
             if b is not None:
                 bones[f"{prefix}{bone}"] = model.body(b).name

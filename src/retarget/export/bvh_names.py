@@ -52,22 +52,22 @@ def _sided(
 #: Convention name -> bone -> candidate joint names (compared without case and namespace).
 CONVENTIONS: dict[str, dict[str, tuple[str, ...]]] = {
     "Mixamo": _sided(
-        {"Hips": ["Hips"], "Spine": ["Spine"], "Chest": ["Spine1"], "UpperChest": ["Spine2"], "Neck": ["Neck"],
-         "Head": ["Head"]},
+        {"Hips": ["Hips"], "Spine": ["Spine"], "Chest": ["Spine1"], "UpperChest": ["Spine2"],
+         "Neck": ["Neck"], "Head": ["Head"]},
         {"Eye": ["{Side}Eye"], "Shoulder": ["{Side}Shoulder"], "UpperArm": ["{Side}Arm"],
          "LowerArm": ["{Side}ForeArm"], "Hand": ["{Side}Hand"], "UpperLeg": ["{Side}UpLeg"],
          "LowerLeg": ["{Side}Leg"], "Foot": ["{Side}Foot"], "Toes": ["{Side}ToeBase"]},
     ),
     "CMU": _sided(
-        {"Hips": ["Hips"], "Spine": ["LowerBack"], "Chest": ["Spine"], "UpperChest": ["Spine1"], "Neck": ["Neck"],
-         "Head": ["Head"]},
+        {"Hips": ["Hips"], "Spine": ["LowerBack"], "Chest": ["Spine"], "UpperChest": ["Spine1"],
+         "Neck": ["Neck"], "Head": ["Head"]},
         {"Shoulder": ["{Side}Shoulder"], "UpperArm": ["{Side}Arm"], "LowerArm": ["{Side}ForeArm"],
-         "Hand": ["{Side}Hand"], "UpperLeg": ["{Side}UpLeg"], "LowerLeg": ["{Side}Leg"], "Foot": ["{Side}Foot"],
-         "Toes": ["{Side}ToeBase"]},
+         "Hand": ["{Side}Hand"], "UpperLeg": ["{Side}UpLeg"], "LowerLeg": ["{Side}Leg"],
+         "Foot": ["{Side}Foot"], "Toes": ["{Side}ToeBase"]},
     ),
     "Biovision": _sided(
-        {"Hips": ["Hips"], "Spine": ["Chest"], "Chest": ["Chest2"], "UpperChest": ["Chest3"], "Neck": ["Neck"],
-         "Head": ["Head"]},
+        {"Hips": ["Hips"], "Spine": ["Chest"], "Chest": ["Chest2"], "UpperChest": ["Chest3"],
+         "Neck": ["Neck"], "Head": ["Head"]},
         {"Shoulder": ["{Side}Collar"], "UpperArm": ["{Side}Shoulder", "{Side}UpArm"],
          "LowerArm": ["{Side}Elbow", "{Side}LowArm"], "Hand": ["{Side}Wrist", "{Side}Hand"],
          "UpperLeg": ["{Side}Hip", "{Side}UpLeg"], "LowerLeg": ["{Side}Knee", "{Side}LowLeg"],
@@ -76,8 +76,8 @@ CONVENTIONS: dict[str, dict[str, tuple[str, ...]]] = {
     "Bandai Namco": _sided(
         {"Hips": ["Hips"], "Spine": ["Spine"], "Chest": ["Chest"], "Neck": ["Neck"], "Head": ["Head"]},
         {"Shoulder": ["Shoulder_{S}"], "UpperArm": ["UpperArm_{S}"], "LowerArm": ["LowerArm_{S}"],
-         "Hand": ["Hand_{S}"], "UpperLeg": ["UpperLeg_{S}"], "LowerLeg": ["LowerLeg_{S}"], "Foot": ["Foot_{S}"],
-         "Toes": ["Toes_{S}"]},
+         "Hand": ["Hand_{S}"], "UpperLeg": ["UpperLeg_{S}"], "LowerLeg": ["LowerLeg_{S}"],
+         "Foot": ["Foot_{S}"], "Toes": ["Toes_{S}"]},
     ),
     # Second Life's BVH names (hip, abdomen, lShldr ...; DAZ/Poser use them too) and its mesh names.
     "Second Life": _sided(

@@ -261,7 +261,10 @@ class TargetSkeleton:
         return None, None if leaf is None else self.body_frame @ np.array(leaf)
 
     def _rest_alignment(self, bone: str, source: _SourceMotion, common: set[str]) -> npt.NDArray[np.float64]:
-        """The smallest rotation from the avatar's rest direction of ``bone`` to the skeleton's (body frame)."""
+        """The smallest rotation from the avatar's rest direction of ``bone`` to the skeleton's.
+
+        In body-frame axes.
+        """
         target, direction = self._next_point(bone, common)
         i = self.bones[bone]
         if target is not None:

@@ -30,8 +30,9 @@ its local rotation is ``O_parent^-1 R_local O_b``. Without it the local rotation
 the avatar's rest pose.
 
 Blend shapes. Blink_L/Blink_R are the upper eyelid closures (joint qpos / its upper limit, of the
-joints carrying FAPs 19/20; 0 on a model without them). The A I U E O visemes come from FAP 1 (visemes 10 A:, 12 I, 14 U, 11 e, 13 Q) weighted by
-``viseme_blend / 63`` when a FAP frame is given, else A follows the jaw opening (FAP 3).
+joints carrying FAPs 19/20; 0 on a model without them). The A I U E O visemes come from FAP 1
+(visemes 10 A:, 12 I, 14 U, 11 e, 13 Q) weighted by ``viseme_blend / 63`` when a FAP frame is given,
+else A follows the jaw opening (FAP 3).
 """
 
 from __future__ import annotations
@@ -139,7 +140,8 @@ class VmcPoser:
         bones = avatar.map.bones
         if "Hips" not in bones:
             raise VmcError(
-                f"the avatar map of {avatar.model_file} names no Hips bone ([bones] Hips = BODY); VMC needs one"
+                f"the avatar map of {avatar.model_file} names no Hips bone ([bones] Hips = BODY); "
+                "VMC needs one"
             )
         bone_of = {avatar.body_id(body): bone for bone, body in bones.items()}
         # (bone, body, parent body, parent bone, position [m], rest correction (w, x, y, z) or None)
