@@ -408,6 +408,70 @@ def test_the_browser_document_of_a_mapped_avatar(suite):
     assert {h["joint"] for h in doc["map"]["head"]} == {"retarget_head_turn", "retarget_head_nick"}
 
 
+# -- the demo --------------------------------------------------------------------------------------
+
+DEMO_HAND_CM = 4.0  # median hand error against the synthetic clip's truth, scaled to the model [cm]
+VIDEO_MOVED_LEVEL = 25.0  # mean |difference| [0-255] where the model's body came or went between frames
+VIDEO_STILL_LEVEL = 3.0  # median |difference| of the pixels the body covers in neither frame
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_the_demo_drives_a_mapped_model_and_its_video_shows_it(avatars, name, tmp_path, synthetic_clip):
+    """``retarget demo --avatar MODEL.xml``: the hands within 4 cm (median) of the operator's, scaled
+    to the model; ``avatar.mp4`` shows the model where MuJoCo puts it (a segmentation render of the
+    same poses says which pixels it covers)."""
+    from retarget.demo import run_demo
+
+    avatar = avatars[name]
+    report = run_demo(tmp_path, clip=synthetic_clip, render=True, avatar=avatar)
+    for side, (median, _) in report.hand_error_cm.items():
+        assert median < DEMO_HAND_CM, (
+            f"{side}: {report.hand_error_cm} by segment {report.segment_hand_error_cm}"
+        )
+    poses = report.result.poses
+    hands = np.array([avatar.hand_position(avatar.new_data(q), "right") for q in poses])
+    first = 0
+    moved = int(np.argmax(np.linalg.norm(hands - hands[first], axis=1)))
+    assert np.linalg.norm(hands[moved] - hands[first]) > 0.2  # the arm moved [m]
+    frames = _video_frames(tmp_path / "avatar.mp4", [first, moved])
+    height, width = frames[0].shape[:2]
+    with AvatarRenderer(avatar.model, RenderSettings(width=width, height=height)) as renderer:
+        ids = [renderer.render_geom_ids(avatar.new_data(poses[k]), "front") for k in (first, moved)]
+    # the body's geoms, not the world's (a floor) nor the background (-1)
+    masks = [(i >= 0) & (avatar.model.geom_bodyid[np.maximum(i, 0)] > 0) for i in ids]
+    diff = np.abs(frames[0].astype(np.float64) - frames[1]).mean(axis=2)
+    came_or_went = masks[0] ^ masks[1]
+    neither = ~(masks[0] | masks[1])
+    assert came_or_went.sum() > 500, "the body covers the same pixels in both frames"
+    assert diff[came_or_went].mean() > VIDEO_MOVED_LEVEL, diff[came_or_went].mean()
+    assert np.median(diff[neither]) < VIDEO_STILL_LEVEL, np.median(diff[neither])
+    if avatar.map.head.fap_only:  # the suite humanoid: its head cannot turn; the FAP file carries it
+        from retarget.fba import read_fba
+
+        head = avatar.body_id(avatar.map.head.body)
+        turns = [avatar.new_data(q).xmat[head] for q in poses[:: max(1, len(poses) // 20)]]
+        np.testing.assert_allclose(turns, np.broadcast_to(turns[0], np.shape(turns)), atol=1e-9)
+        yaw_deg = np.degrees(read_fba(tmp_path / "animation.fap").values[:, 48] * 1e-5)  # FAP 49, yaw
+        assert np.ptp(yaw_deg) > 20.0, np.ptp(yaw_deg)
+
+
+def _video_frames(path: Path, indices: list[int]) -> list[np.ndarray]:
+    import cv2
+
+    capture = cv2.VideoCapture(str(path))
+    frames, k = {}, 0
+    try:
+        while len(frames) < len(set(indices)):
+            ok, frame = capture.read()
+            assert ok, f"{path} ends at frame {k}; wanted {indices}"
+            if k in indices:
+                frames[k] = frame
+            k += 1
+    finally:
+        capture.release()
+    return [frames[k] for k in indices]
+
+
 # -- bad input -------------------------------------------------------------------------------------
 
 
