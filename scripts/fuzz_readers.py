@@ -1,5 +1,9 @@
 """A seeded mutation fuzzer for the file readers: ``.bap``, ``.fap`` (``retarget inspect``), BVH, WAV.
 
+BVH has two readers: the tests' oracle (``bvh``) and the package's, which reads a user's
+``--bvh-skeleton FILE.bvh`` at run time (``bvh-skeleton``: :func:`read_target_skeleton`, which also
+recognises the joint names and poses the reference skeleton).
+
 Seeds are the real files in ``../shared/data`` (``fba/**/*.bap``, ``fba/**/*.fap``, ``bvh/*.bvh``,
 the speech WAVs), the project's own gesture files (``src/retarget/gestures``) and, for BVH, a file
 the project's writer makes from a gesture. Each case takes one seed and stacks 1-3 mutations: bit flips, byte
@@ -19,7 +23,8 @@ slower); heap that earlier cases freed but the allocator kept is reused uncounte
 
 Usage::
 
-    python scripts/fuzz_readers.py --cases 20000 --seed 1 [--readers bap fap bvh wav] [--time-limit 5]
+    python scripts/fuzz_readers.py --cases 20000 --seed 1 [--readers bap fap bvh wav bvh-skeleton] \\
+        [--time-limit 5]
 
 Prints one row per reader: cases, accepted (read without error), project errors, other
 exceptions, slowest case [ms], peak memory of one case [MiB]; then each kind of other exception
@@ -52,6 +57,7 @@ from bvh_oracle import read_bvh  # noqa: E402
 
 from retarget.behaviours.audio import read_wav  # noqa: E402
 from retarget.exceptions import RetargetError  # noqa: E402
+from retarget.export.bvh_target import read_target_skeleton  # noqa: E402
 from retarget.fba import describe  # noqa: E402
 
 MAX_MUTANT_BYTES = 4 << 20
@@ -289,18 +295,21 @@ def _read_fba(path: Path) -> object:
 
 @dataclass(frozen=True)
 class Reader:
-    """A reader under test: its name, how to call it, and where its seed files are."""
+    """A reader under test: its name, how to call it, where its seed files are, and their format."""
 
     name: str
     read: Callable[[Path], object]
     patterns: tuple[str, ...]
+    kind: str  # "bap", "fap", "bvh" or "wav": what the mutations and the trimming know of the bytes
 
 
 READERS = {
-    "bap": Reader("bap", _read_fba, ("fba/**/*.bap",)),
-    "fap": Reader("fap", _read_fba, ("fba/**/*.fap",)),
-    "bvh": Reader("bvh", read_bvh, ("bvh/*.bvh",)),
-    "wav": Reader("wav", read_wav, ("speech/*.wav", "fba/xface/*.wav")),
+    "bap": Reader("bap", _read_fba, ("fba/**/*.bap",), "bap"),
+    "fap": Reader("fap", _read_fba, ("fba/**/*.fap",), "fap"),
+    "bvh": Reader("bvh", read_bvh, ("bvh/*.bvh",), "bvh"),
+    "wav": Reader("wav", read_wav, ("speech/*.wav", "fba/xface/*.wav"), "wav"),
+    # last: a case's random stream depends on its reader's place here
+    "bvh-skeleton": Reader("bvh-skeleton", read_target_skeleton, ("bvh/*.bvh",), "bvh"),
 }
 
 
@@ -338,14 +347,14 @@ def _project_bvh(folder: Path) -> Path:
 def seeds(reader: Reader, data_dir: Path, work: Path, *, trim: bool = False) -> list[tuple[str, bytes]]:
     """(name, bytes) of the reader's seed files, sorted by name."""
     paths = sorted({p for pattern in reader.patterns for p in data_dir.glob(pattern) if p.is_file()})
-    if reader.name in ("bap", "fap"):
-        paths += sorted(GESTURES.glob(f"*.{reader.name}"))
-    elif reader.name == "bvh":
+    if reader.kind in ("bap", "fap"):
+        paths += sorted(GESTURES.glob(f"*.{reader.kind}"))
+    elif reader.kind == "bvh":
         paths.append(_project_bvh(work))
     out = []
     for path in paths:
         data = path.read_bytes()
-        out.append((path.name, _trim(data, reader.name, TRIM_FRAMES) if trim else data))
+        out.append((path.name, _trim(data, reader.kind, TRIM_FRAMES) if trim else data))
     return out
 
 
@@ -363,7 +372,7 @@ def mutant(
     """
     rng = np.random.default_rng([seed, list(READERS).index(reader_name), case])
     name, data = corpus[int(rng.integers(0, len(corpus)))]
-    ctx = Context(reader_name, corpus[int(rng.integers(0, len(corpus)))][1], depths)
+    ctx = Context(READERS[reader_name].kind, corpus[int(rng.integers(0, len(corpus)))][1], depths)
     applied = []
     for _ in range(int(rng.choice([1, 1, 1, 2, 3]))):
         mutation = MUTATIONS[int(rng.integers(0, len(MUTATIONS)))]
@@ -546,12 +555,12 @@ def _recipe(outcome: Outcome) -> str:
 def table(summaries: list[Summary]) -> str:
     """The results as a text table, then the other exceptions by kind with a case to replay."""
     rows = [
-        f"{'reader':<6} {'cases':>7} {'accepted':>9} {'project errors':>15} {'other exceptions':>17} "
+        f"{'reader':<12} {'cases':>7} {'accepted':>9} {'project errors':>15} {'other exceptions':>17} "
         f"{'slowest case [ms]':>18} {'peak memory [MiB]':>18}"
     ]
     for s in summaries:
         rows.append(
-            f"{s.reader:<6} {len(s.outcomes):>7} {s.count('accepted'):>9} {s.count('project'):>15} "
+            f"{s.reader:<12} {len(s.outcomes):>7} {s.count('accepted'):>9} {s.count('project'):>15} "
             f"{s.count('other'):>17} {1e3 * s.slowest.seconds:>18.1f} {s.peak.peak_bytes / 2**20:>18.1f}"
         )
     for s in summaries:

@@ -1,4 +1,5 @@
-"""The readers under a seeded mutation fuzzer (scripts/fuzz_readers.py): .bap, .fap, BVH and WAV.
+"""The readers under a seeded mutation fuzzer (scripts/fuzz_readers.py): .bap, .fap, BVH (the oracle
+and the package's --bvh-skeleton reader) and WAV.
 
 Each mutant of the real files in ../shared/data (and of the project's own gestures) must be read
 or refused with the project's own error, each within a time bound. The suite runs a seeded share
@@ -18,7 +19,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SEED = int(os.environ.get("RETARGET_FUZZ_SEED", "13"))
-CASES = {"bap": 1_500, "fap": 1_500, "bvh": 1_000, "wav": 500}
+CASES = {"bap": 1_500, "fap": 1_500, "bvh": 1_000, "wav": 500, "bvh-skeleton": 500}
 """Cases per reader in the suite (scaled by RETARGET_FUZZ_SCALE, e.g. 10 for a long run)."""
 SCALE = float(os.environ.get("RETARGET_FUZZ_SCALE", "1"))
 CASE_TIME_LIMIT_S = 5.0  # [s] per case; a slower case is interrupted and fails the test
@@ -58,7 +59,7 @@ def _mutants(fuzz, reader, shared_data, tmp_path, n):
     return [fuzz.mutant(SEED, reader, case, corpus)[1] for case in range(n)]
 
 
-@pytest.mark.parametrize("reader", ["bap", "bvh", "fap"])
+@pytest.mark.parametrize("reader", ["bap", "bvh", "fap", "bvh-skeleton"])
 def test_the_mutants_hold_the_inputs_that_broke_the_readers(shared_data, tmp_path, reader):
     """Issue 13's findings: numbers past int64, 1e400, 4,301+ digits, 30,000-space runs, unicode digits."""
     fuzz = load_fuzzer()
@@ -71,7 +72,7 @@ def test_the_mutants_hold_the_inputs_that_broke_the_readers(shared_data, tmp_pat
         "unicode digit": any("²".encode() in m or "٣".encode() in m for m in mutants),
         "one line": any(m.count(b"\n") <= 1 and len(m) > 1_000 for m in mutants),
     }
-    if reader == "bvh":
+    if reader in ("bvh", "bvh-skeleton"):
         found["1,200 nested JOINTs"] = any(m.count(b"JOINT j") >= 1_200 for m in mutants)
         found["Frames: 100000000000"] = any(b"Frames: 100000000000\n" in m for m in mutants)
     assert all(found.values()), (
@@ -92,7 +93,7 @@ def test_the_script_prints_its_table(shared_data, capsys):
     fuzz = load_fuzzer()
     assert fuzz.main(["--cases", "30", "--trim", "--seed", "3", "--data", str(shared_data)]) == 0
     out = capsys.readouterr().out
-    for reader in ("bap", "fap", "bvh", "wav"):
+    for reader in ("bap", "fap", "bvh", "wav", "bvh-skeleton"):
         row = re.search(rf"^{reader} +30 +(\d+) +(\d+) +0 +[\d.]+ +[\d.]+$", out, re.MULTILINE)
         assert row, out
         assert int(row[1]) + int(row[2]) == 30
