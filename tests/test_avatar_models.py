@@ -189,9 +189,14 @@ def _check_reach_and_limits(avatar, n: int, seed: int) -> None:
             if error < FK_TOLERANCE_M:
                 break
         worst_error = max(worst_error, error)
-    assert worst_violation <= LIMIT_SLACK, f"joint limit exceeded by {worst_violation:.3e} rad"
-    assert closest >= 0.0, f"a forearm or hand entered the body by {-closest * 1e3:.1f} mm"
-    assert worst_error < FK_TOLERANCE_M, f"worst remaining error {worst_error * 1e3:.2f} mm of {n} targets"
+    figures = (
+        f"{avatar.name}: {n} targets, worst error {worst_error * 1e3:.3f} mm, worst limit excess "
+        f"{worst_violation:.2e} rad, closest arm-body distance {closest * 1e3:.2f} mm"
+    )
+    print(figures)  # the slow run's figures (pytest -s)
+    assert worst_violation <= LIMIT_SLACK, f"joint limit exceeded: {figures}"
+    assert closest >= 0.0, f"a forearm or hand entered the body: {figures}"
+    assert worst_error < FK_TOLERANCE_M, figures
 
 
 @pytest.mark.parametrize("name", MODELS)
@@ -394,6 +399,19 @@ def test_a_gesture_moves_a_mapped_avatars_arms_through_the_ik(avatars, name):
         start = hand if start is None else start
         travel.append(np.linalg.norm(hand - start))
     assert np.median(errors) < 0.01 and max(travel) > 0.2  # the hand waves, where the shipped one does
+
+
+def test_a_gesture_animates_the_arms_that_follow_the_shipped_hands(avatars):
+    """The arms without BAP ids are the gesture's where the shipped avatar's arm is (the mixer lets
+    a gesture move only its animated joints). The suite humanoid has no BAP id at all: the gesture
+    used to be refused as animating no joint."""
+    for name in MODELS:
+        avatar = avatars[name]
+        for gesture_name in ("point_left", "greeting"):
+            gesture = load_gesture(gesture_name, avatar=avatar)
+            for side in SIDES:
+                arm = [j.qpos_index for j in avatar.arm_joints(side)]
+                assert gesture.animated[arm].all(), (name, gesture_name, side)
 
 
 def read_first(files, kind):

@@ -115,5 +115,18 @@ def _animated_joints(avatar: Avatar, bap, fap) -> npt.NDArray[np.bool_]:  # noqa
         ids_f = [i for i in (joint.fap, *joint.fap_fallback, joint.fap_alt) if i]
         if any(bap_any[i - 1] for i in ids_b) or any(fap_any[i - 1] for i in ids_f):
             out[joint.qpos_index] = True
+    if avatar.source is not None:
+        # An arm without BAP ids follows the shipped avatar's hand through the IK
+        # (animation_to_poses): it is animated where the shipped avatar's arm is.
+        from retarget.avatar import load_avatar
+
+        shipped = load_avatar()
+        shipped_animated = _animated_joints(shipped, bap, fap)
+        for side in ("right", "left"):
+            joints = avatar.arm_joints(side)
+            if any(j.bap is None for j in joints) and any(
+                shipped_animated[j.qpos_index] for j in shipped.arm_joints(side)
+            ):
+                out[[j.qpos_index for j in joints]] = True
     _ = fba_map(avatar)  # the map is cached for the player that follows
     return out
