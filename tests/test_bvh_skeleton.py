@@ -279,3 +279,15 @@ def test_a_bad_bvh_skeleton_is_one_line(tmp_path, capsys, text, message):
         capsys, ["run", str(tmp_path / "absent.mp4"), "--bvh-skeleton", str(tmp_path / "none.bvh")]
     )
     assert "none.bvh" in err and "cannot read" in err
+
+
+def test_a_skeleton_whose_positions_overflow_is_one_line(shared_data, tmp_path, capsys):
+    """Finite OFFSETs that add up past the float range (1e308 on every joint)."""
+    import re
+
+    lines = _skeleton_file(shared_data, "SL_Avatar_Tpose.bvh").read_text().splitlines()
+    lines = [re.sub(r"OFFSET\s.*", "OFFSET 1e308 1e308 1e308", line) for line in lines]
+    bad = tmp_path / "huge.bvh"
+    bad.write_text("\n".join(lines) + "\n")
+    err = _cli_error(capsys, ["run", str(tmp_path / "absent.mp4"), "--bvh-skeleton", str(bad)])
+    assert "huge.bvh: its joint positions overflow" in err, err

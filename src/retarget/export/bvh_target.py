@@ -433,14 +433,20 @@ def read_target_skeleton(path: str | Path, *, name_map: str | Path | None = None
         convention, names = recognise(bvh.names)
     index = {name: k for k, name in enumerate(bvh.names)}
     bones = {bone: index[name] for bone, name in names.items()}
-    zero_pos, zero_rot = bvh.pose(None)
+    with np.errstate(over="ignore", invalid="ignore"):  # checked below
+        zero_pos, zero_rot = bvh.pose(None)
+        first_pos, first_rot = bvh.pose(0)
+    if not (np.all(np.isfinite(zero_pos)) and np.all(np.isfinite(first_pos))):
+        raise BvhError(
+            f"{bvh.path}: its joint positions overflow (OFFSETs or position channels too large to add up)"
+        )
     if reference is None:
         reference = "zero" if _upright(zero_pos, bones) else "first-frame"
     if reference == "zero":
         ref_pos, ref_rot = zero_pos, zero_rot
-        ref_pos = ref_pos + (bvh.pose(0)[0][0] - ref_pos[0])  # the root where the first frame has it
+        ref_pos = ref_pos + (first_pos[0] - ref_pos[0])  # the root where the first frame has it
     else:
-        ref_pos, ref_rot = bvh.pose(0)
+        ref_pos, ref_rot = first_pos, first_rot
     frame = _body_frame(ref_pos, bones, bvh)
     skeleton = TargetSkeleton(bvh, convention, bones, reference, ref_pos, ref_rot, frame)
     for side in ("left", "right"):
