@@ -1,7 +1,8 @@
 """The tests' BVH reader: the hierarchy (names, offsets, channels, End Sites), frames and frame time.
 
-A test oracle, not part of the package (nothing in ``retarget`` reads BVH): a small parser written
-independently of the writer in :mod:`retarget.export.bvh`, so a test can read our files back with
+A test oracle, not part of the package: a small parser written independently of the writer in
+:mod:`retarget.export.bvh` and of the package's reader of ``--bvh-skeleton`` files
+(:mod:`retarget.export.bvh_reader`), so a test can read our files back with
 it, and robust to what real BVH files from other tools contain: tabs or spaces, CRLF line ends,
 6 channels on every joint (Bandai Namco), a different rotation order per joint (CMU, Second Life),
 names with colons (Mixamo's ``mixamorig:Hips``). ``scripts/fuzz_readers.py`` fuzzes it: any
