@@ -17,7 +17,7 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import mujoco
 import numpy as np
@@ -449,21 +449,24 @@ def _xyaxes_quat(xyaxes: tuple[float, ...]) -> npt.NDArray[np.float64]:
 
 
 def _turn(
-    spec: mujoco.MjSpec, item: object, rotation: npt.NDArray[np.float64], quat: npt.NDArray[np.float64]
+    spec: mujoco.MjSpec, item: Any, rotation: npt.NDArray[np.float64], quat: npt.NDArray[np.float64]
 ) -> None:
-    """Turn a child of the world body about the world origin (position and orientation)."""
-    item.pos = rotation @ np.asarray(item.pos, dtype=np.float64)  # type: ignore[attr-defined]
+    """Turn a child of the world body about the world origin (position and orientation).
+
+    ``item``: an MjsBody, MjsGeom, MjsSite, MjsCamera or MjsLight (a light has no frame).
+    """
+    item.pos = rotation @ np.asarray(item.pos, dtype=np.float64)
     if not hasattr(item, "quat"):  # a light: a direction, no frame
-        item.dir = rotation @ np.asarray(item.dir, dtype=np.float64)  # type: ignore[attr-defined]
+        item.dir = rotation @ np.asarray(item.dir, dtype=np.float64)
         return
-    own = np.asarray(item.quat, dtype=np.float64)  # type: ignore[attr-defined]
+    own = np.asarray(item.quat, dtype=np.float64)
     alt = getattr(item, "alt", None)
     if alt is not None and alt.type != mujoco.mjtOrientation.mjORIENTATION_QUAT:
         own = np.asarray(spec.resolve_orientation(spec.compiler.degree, spec.compiler.eulerseq, alt))
         alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
     q = np.zeros(4)
     mujoco.mju_mulQuat(q, quat, own)
-    item.quat = q  # type: ignore[attr-defined]
+    item.quat = q
 
 
 # -- checks of a map against its model ------------------------------------------------------------

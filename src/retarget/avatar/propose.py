@@ -58,7 +58,7 @@ def name_words(name: str) -> list[str]:
         else:
             out.append(word)
     # joined compounds: "upperarm" stays one word, "upper arm" becomes "upperarm" too
-    joined = []
+    joined: list[str] = []
     for word in out:
         if joined and joined[-1] in ("upper", "lower", "fore", "up", "low") and word in ("arm", "leg"):
             joined[-1] = joined[-1] + word
@@ -274,9 +274,9 @@ def propose_map(model_path: str | Path) -> Proposal:
             ("clavicle", "Shoulder"), ("upper_arm", "UpperArm"), ("lower_arm", "LowerArm"), ("hand", "Hand"),
             ("upper_leg", "UpperLeg"), ("lower_leg", "LowerLeg"), ("foot", "Foot"),
         ):  # fmt: skip
-            b = first(side, part)
-            if b is not None:
-                bones[f"{prefix}{bone}"] = model.body(b).name
+            found = first(side, part)
+            if found is not None:
+                bones[f"{prefix}{bone}"] = model.body(found).name
     amap = AvatarMap(name=path.stem, arms=arms, head=head_map, bones=bones, up=up, forward=forward)
     proposal.map = amap
     try:

@@ -237,7 +237,7 @@ def parse_bvh_text(text: str, path: str | Path = "<string>") -> BvhFile:
     frame_time = _numbers(lines, line, words[2:], "Frame Time")[0]
     if not frame_time > 0:
         raise lines.error(f"Frame Time must be > 0 [s], got {words[2]}", line)
-    rows = []
+    rows: list[list[float]] = []
     while len(rows) < n_frames:
         line, words = lines.next(f"frame {len(rows)} of {n_frames}")
         if len(words) != column:

@@ -232,7 +232,7 @@ class TargetSkeleton:
             else:
                 G[:, i] = G[:, node.parent] @ (ref_rot[node.parent].T @ ref_rot[i])
             side = bone[:-8] if bone and bone.endswith(("UpperArm", "LowerArm")) else None
-            if side is not None and side in arms:
+            if side is not None and bone is not None and side in arms:
                 G[:, i] = self._swing_arm(side, bone, i, G[:, i], P[:, i], arms[side])
         return G
 
