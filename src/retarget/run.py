@@ -62,6 +62,7 @@ from retarget.sinks import AvatarVideoSink, BvhSink, CallbackSink, FbaFileSink, 
 from tracking.observation import TargetState
 
 if TYPE_CHECKING:
+    from retarget.export.bvh_target import TargetSkeleton
     from tracking import TrackerConfig, VideoSource
 
 logger = logging.getLogger(__name__)
@@ -119,6 +120,7 @@ def run(
     progress: Callable[[int, int | None], None] | None = None,
     live_report: Callable[[str], None] | None = None,
     keep_frames: bool = False,
+    bvh_skeleton: TargetSkeleton | None = None,
 ) -> RunResult:
     """Run the whole pipeline on a video file (or an image folder, or a camera index).
 
@@ -145,6 +147,8 @@ def run(
         live_report: for live sources, called about once a second with an fps/latency line.
         keep_frames: keep every frame's poses in the result (memory grows with the run: for
             tests and short clips, not live runs).
+        bvh_skeleton: write ``animation.bvh`` on this skeleton (``--bvh-skeleton``) instead of the
+            avatar's own.
 
     Raises:
         RetargetError: the source cannot be opened or has no frames, no person was found in any
@@ -184,7 +188,7 @@ def run(
         if on_frame is not None:
             _add(stack, sinks, CallbackSink(on_frame))  # first: the network sees the frame first
         _add(stack, sinks, FbaFileSink(out, name="animation", fps=fps))
-        _add(stack, sinks, BvhSink(avatar, out / "animation.bvh", fps=fps))
+        _add(stack, sinks, BvhSink(avatar, out / "animation.bvh", fps=fps, skeleton=bvh_skeleton))
         _add(stack, sinks, TracksSink(out / "tracks.csv"))
         if render:
             settings = RenderSettings(*(avatar_size or default_avatar_size(height)))

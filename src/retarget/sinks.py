@@ -37,6 +37,7 @@ from retarget.stats import Reservoir
 
 if TYPE_CHECKING:
     from retarget.avatar import Avatar
+    from retarget.export.bvh_target import TargetSkeleton
     from retarget.fba import BapWriter, FapWriter
     from retarget.pipeline import PoseFrame
 
@@ -167,12 +168,16 @@ class BvhSink(Sink):
         avatar: the avatar whose skeleton is written.
         path: the ``.bvh`` file.
         fps: frame rate [Hz].
+        skeleton: write the motion on this skeleton (``--bvh-skeleton``) instead of the avatar's own.
     """
 
-    def __init__(self, avatar: Avatar, path: str | Path, *, fps: float) -> None:
+    def __init__(
+        self, avatar: Avatar, path: str | Path, *, fps: float, skeleton: TargetSkeleton | None = None
+    ) -> None:
         self.avatar = avatar
         self.path = Path(path)
         self.fps = float(fps)
+        self.skeleton = skeleton
         self._nq = int(avatar.model.nq)
         self._spool = tempfile.TemporaryFile(dir=self.path.parent)  # noqa: SIM115 - closed by finish/discard
         self._frames = 0
@@ -200,7 +205,10 @@ class BvhSink(Sink):
                 return {}
             self._spool.flush()
             poses = np.memmap(self._spool, dtype=np.float64, mode="r", shape=(self._frames, self._nq))
-            write_bvh(self.avatar, poses, self.path, fps=self.fps)
+            if self.skeleton is None:
+                write_bvh(self.avatar, poses, self.path, fps=self.fps)
+            else:
+                self.skeleton.write(self.avatar, poses, self.path, fps=self.fps)
             del poses
             return {self.path: self._frames}
         finally:

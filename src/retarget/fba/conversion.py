@@ -1,10 +1,14 @@
-"""Avatar poses <-> MPEG-4 BAP and FAP frames, driven by the joint map of ``avatar.toml``.
+"""Avatar poses <-> MPEG-4 BAP and FAP frames, driven by the avatar map's joint ids.
 
-BAP rotations are integers in 1e-5 rad (value = round(angle_rad * 1e5)). Face joints carry FAPs:
-a slide joint moves by FAP * FAPU [m]; a hinge with a ``lever_site`` (the jaw) turns by the
-displacement of that site divided by its distance from the hinge; an angular FAP (eyeballs) is
-1e-5 rad. Head rotation FAPs 48-50 are the sum of the neck joints (vc4 + skullbase) on export and
-go to skullbase on import when the file animates no neck BAP.
+The ids come from the avatar's map (the shipped avatar's from ``avatar.toml``). BAP rotations are
+integers in 1e-5 rad (value = round(angle_rad * 1e5)); a joint of another model may carry its BAP
+with a scale and an offset (value = round(bap_scale * (angle - bap_offset) * 1e5): a joint turning
+against the BAP's axis, a T-pose shoulder). Face joints carry FAPs: a slide joint moves by
+FAP * FAPU [m]; a hinge with a ``lever_site`` (the jaw) turns by the displacement of that site
+divided by its distance from the hinge; an angular FAP (eyeballs) is 1e-5 rad. Head rotation FAPs
+48-50 are the sum of the map's neck and head joints (the shipped avatar: vc4 + skullbase) on export
+and go to the joints that carry them as ``fap_alt`` (skullbase) on import when the file animates
+no neck BAP. A model without a face to measure has no FAPU: it may carry angular FAPs only.
 
 On import, angles beyond the avatar's joint limits are clipped and counted (real files carry poses
 our avatar cannot take, e.g. VREng's 360-degree sweeps).
@@ -72,9 +76,14 @@ class FbaMap:
         self.bap_joints = tuple(j for j in avatar.joints if j.bap is not None)
         self.fap_joints = tuple(self._fap_joint(j) for j in avatar.joints if j.fap is not None)
         self.head_joints = {
-            fap: tuple(j for j in avatar.joints if j.name in (f"vc4_{axis}", f"skullbase_{axis}"))
-            for fap, axis in _HEAD_FAPS.items()
+            fap: tuple(sorted(avatar.head_sum_joints(fap), key=lambda j: j.qpos_index)) for fap in _HEAD_FAPS
         }
+        # BAPs of the neck and head joints: a frame animating one drives the neck from the BAPs
+        self.neck_bap_ids = tuple(
+            sorted(
+                {i for joints in self.head_joints.values() for j in joints for i in (j.bap, *j.bap_sum) if i}
+            )
+        )
         self.lower, self.upper = avatar.lower_upper()
         self.bap_mask = np.zeros(NUM_BAPS, dtype=bool)
         self.bap_mask[[j.bap - 1 for j in self.bap_joints]] = True  # type: ignore[operator]
@@ -83,6 +92,12 @@ class FbaMap:
         self.fap_mask[[fap - 1 for fap in _HEAD_FAPS]] = True
         # Per joint: where its value comes from on import (ids as plain ints).
         self._bap_sources = [(j.qpos_index, (int(j.bap), *j.bap_sum)) for j in self.bap_joints if j.bap]
+        # joints whose angle is not the BAP itself: qpos index -> (scale, offset [rad])
+        self._bap_affine = {
+            j.qpos_index: (j.bap_scale, j.bap_offset)
+            for j in self.bap_joints
+            if j.bap_scale != 1.0 or j.bap_offset != 0.0
+        }
         self._fap_sources = [
             (fj.joint.qpos_index, (int(fj.joint.fap or 0), *fj.joint.fap_fallback), fj.scale)
             for fj in self.fap_joints
@@ -95,6 +110,11 @@ class FbaMap:
             if joint.kind != "hinge":
                 raise FbaError(f"{joint.name} carries angular FAP {spec.name} but is a slide joint")
             return _FapJoint(joint, AU_RAD)
+        if self.avatar.fapu is None:
+            raise FbaError(
+                f"{joint.name} carries displacement FAP {spec.name} [{spec.units}], but "
+                f"{self.avatar.model_file} has no face to measure FAP units on; remove that id from the map"
+            )
         unit_m = self.avatar.fapu.unit(spec.units)
         if joint.kind == "slide":
             return _FapJoint(joint, unit_m)
@@ -121,8 +141,13 @@ class FbaMap:
         """(296,) BAP values [1e-5 rad] of a pose; :attr:`bap_mask` says which are set."""
         q = np.asarray(qpos, dtype=np.float64)
         values = np.zeros(NUM_BAPS, dtype=np.int64)
+        affine = self._bap_affine
         for j in self.bap_joints:
-            values[j.bap - 1] = round(q[j.qpos_index] / AU_RAD)  # type: ignore[operator]
+            if j.qpos_index in affine:
+                scale, offset = affine[j.qpos_index]
+                values[j.bap - 1] = round(scale * (q[j.qpos_index] - offset) / AU_RAD)  # type: ignore[operator]
+            else:
+                values[j.bap - 1] = round(q[j.qpos_index] / AU_RAD)  # type: ignore[operator]
         return values
 
     def pose_to_faps(self, qpos: npt.ArrayLike) -> npt.NDArray[np.int64]:
@@ -144,10 +169,14 @@ class FbaMap:
         """
         v = np.asarray(values, dtype=np.float64)
         m = np.asarray(mask, dtype=bool)
+        affine = self._bap_affine
         for qpos_index, ids in self._bap_sources:
             present = [i for i in ids if m[i - 1]]
             if present:
                 qpos[qpos_index] = sum(v[i - 1] for i in present) * AU_RAD
+                if qpos_index in affine:
+                    scale, offset = affine[qpos_index]
+                    qpos[qpos_index] = offset + qpos[qpos_index] / scale
 
     def apply_faps(
         self,
@@ -198,15 +227,7 @@ class FbaPoser:
         self._q = avatar.rest_qpos
         self._clipped = np.zeros(avatar.model.nq, dtype=np.int64)
         self.frames = 0
-        self._neck_bap_index = np.array(
-            [
-                i - 1
-                for j in avatar.joints
-                if j.bap is not None and j.name.startswith(("vc4_", "skullbase_"))
-                for i in (j.bap, *j.bap_sum)
-            ],
-            dtype=np.intp,
-        )
+        self._neck_bap_index = np.array([i - 1 for i in self._map.neck_bap_ids], dtype=np.intp)
 
     def pose(
         self,
@@ -251,6 +272,11 @@ def animation_to_poses(
     decoder does), the first from the rest pose. With both files, the longer sets the frame count
     and the shorter holds its last frame.
 
+    A mapped avatar (another model) whose map gives some arm's IK joints no BAP ids follows the
+    shipped avatar's hand instead: the animation is played on the shipped avatar, whose hand
+    positions, taken from its shoulder and scaled by the avatar's
+    :attr:`~retarget.avatar.Avatar.size_ratio`, are that arm's IK targets (:func:`arms_by_hands`).
+
     Returns:
         (n_frames, nq) poses [rad, m] and a report of the values clipped to joint limits.
     """
@@ -260,6 +286,12 @@ def animation_to_poses(
     poser = FbaPoser(avatar)
     for k, frame in enumerate(animation_frames(bap, fap)):
         poses[k] = poser.pose(**frame)
+    by_hands = [side for side in ("right", "left") if any(j.bap is None for j in avatar.arm_joints(side))]
+    if avatar.source is not None and by_hands:
+        from retarget.avatar import load_avatar
+
+        shipped, _ = animation_to_poses(load_avatar(), bap=bap, fap=fap)
+        poses = arms_by_hands(avatar, shipped, poses, sides=by_hands)
     report = poser.report()
     if report.total:
         logger.info("clipped %d joint values to the avatar's limits: %s", report.total, report.clipped)
@@ -295,6 +327,52 @@ def animation_frames(bap: FbaAnimation | None, fap: FbaAnimation | None) -> Iter
             kf = min(k, fap.values.shape[0] - 1)
             frame.update(fap_values=fap.values[kf], fap_mask=fap.mask[kf])
         yield frame
+
+
+def arms_by_hands(
+    avatar: Avatar,
+    shipped_poses: npt.ArrayLike,
+    poses: npt.ArrayLike,
+    *,
+    sides: tuple[str, ...] | list[str] = ("right", "left"),
+    iterations: int = 12,
+) -> npt.NDArray[np.float64]:
+    """``poses`` of a mapped avatar with the arms of ``sides`` put where the shipped avatar's hands are.
+
+    Per frame, the shipped avatar's hand position relative to its shoulder, times the avatar's
+    ``size_ratio``, from the avatar's shoulder, is that hand's IK target (warm-started from frame
+    to frame, ``iterations`` QP steps each).
+
+    Args:
+        avatar: the mapped avatar.
+        shipped_poses: (n, nq_shipped) poses of the shipped avatar.
+        poses: (n, nq) poses of ``avatar`` (their other joints are kept).
+        sides: the arms to pose.
+        iterations: IK iterations per frame.
+    """
+    from retarget.avatar import load_avatar
+    from retarget.ik import HandIK
+
+    shipped = load_avatar()
+    ref = np.asarray(shipped_poses, dtype=np.float64)
+    out = np.array(poses, dtype=np.float64)
+    ik = HandIK(avatar)
+    rest = avatar.new_data()
+    shoulders = {side: avatar.shoulder_position(rest, side) for side in sides}
+    data = mujoco.MjData(shipped.model)
+    for k, q in enumerate(ref):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(shipped.model, data)
+        targets = {
+            side: shoulders[side]
+            + avatar.size_ratio * (shipped.hand_position(data, side) - shipped.shoulder_position(data, side))
+            for side in sides
+        }
+        result = ik.solve(targets, max_iterations=iterations)
+        for side in sides:
+            index = [j.qpos_index for j in avatar.arm_joints(side)]
+            out[k, index] = result.qpos[index]
+    return out
 
 
 def poses_to_animations(
