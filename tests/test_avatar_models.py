@@ -38,6 +38,7 @@ FK_TOLERANCE_M = 2e-3  # IK: a reachable target is reached within this
 LIMIT_SLACK = 1e-6  # [rad] the QP solver's feasibility tolerance
 N_FK_TARGETS = 300  # seeded, in the default run; 10,000 under the slow marker
 FRAMES_PER_TARGET = 40
+SLOW_CHUNKS = 4  # the slow sweep as four tests, so that `pytest -n` spreads it over the cores
 BVH_FK_TOL_M = 1e-6
 BLENDER_TOL_M = 1e-3
 ROTATION_TOL = 1e-12
@@ -144,13 +145,17 @@ def test_mirror_signs_follow_the_hinge_axes(cmu, suite):
 # -- IK --------------------------------------------------------------------------------------------
 
 
-def _arm_body_distance(ik: HandIK, data: mujoco.MjData) -> float:
+def _arm_body_pairs(ik: HandIK) -> list[tuple[int, int]]:
+    """The (arm geom, body geom) id pairs whose distance :func:`_arm_body_distance` takes."""
+    model = ik.arms.model
+    body = [model.geom(b).id for b in ik.arms.body_geoms]
+    return [(model.geom(a).id, b) for side in SIDES for a in ik.arms.arm_geoms[side] for b in body]
+
+
+def _arm_body_distance(ik: HandIK, data: mujoco.MjData, pairs: list[tuple[int, int]] | None = None) -> float:
     model, fromto = ik.arms.model, np.zeros(6)
     return min(
-        mujoco.mj_geomDistance(model, data, model.geom(a).id, model.geom(b).id, 0.5, fromto)
-        for side in SIDES
-        for a in ik.arms.arm_geoms[side]
-        for b in ik.arms.body_geoms
+        mujoco.mj_geomDistance(model, data, a, b, 0.5, fromto) for a, b in pairs or _arm_body_pairs(ik)
     )
 
 
@@ -161,10 +166,11 @@ def _fk_targets(ik: HandIK, rng: np.random.Generator, n: int) -> list[dict[str, 
     lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
     sites = {s: model.site(ik.arms.hand_site[s]).id for s in SIDES}
     out: list[dict[str, np.ndarray]] = []
+    pairs = _arm_body_pairs(ik)
     while len(out) < n:
         data.qpos[:] = rng.uniform(lo, hi)
         mujoco.mj_kinematics(model, data)
-        if _arm_body_distance(ik, data) < 0.02:
+        if _arm_body_distance(ik, data, pairs) < 0.02:
             continue
         targets = {s: data.site_xpos[sites[s]].copy() for s in SIDES}
         if all(
@@ -175,16 +181,17 @@ def _fk_targets(ik: HandIK, rng: np.random.Generator, n: int) -> list[dict[str, 
     return out
 
 
-def _check_reach_and_limits(avatar, n: int, seed: int) -> None:
+def _check_reach_and_limits(avatar, n: int, seed: int | list[int]) -> None:
     ik = HandIK(avatar)
     lo, hi = ik.arms.model.jnt_range[:, 0], ik.arms.model.jnt_range[:, 1]
     worst_error, worst_violation, closest = 0.0, 0.0, np.inf
+    pairs = _arm_body_pairs(ik)
     for targets in _fk_targets(ik, np.random.default_rng(seed), n):
         for _ in range(FRAMES_PER_TARGET):
             result = ik.solve(targets)
             q = ik.q
             worst_violation = max(worst_violation, float(np.max(lo - q)), float(np.max(q - hi)))
-            closest = min(closest, _arm_body_distance(ik, ik.configuration.data))
+            closest = min(closest, _arm_body_distance(ik, ik.configuration.data, pairs))
             error = max(float(np.linalg.norm(result.hands[s].position - targets[s])) for s in SIDES)
             if error < FK_TOLERANCE_M:
                 break
@@ -205,9 +212,11 @@ def test_ik_reaches_random_reachable_targets_within_the_limits(avatars, name):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("chunk", range(SLOW_CHUNKS))
 @pytest.mark.parametrize("name", MODELS)
-def test_ik_reaches_ten_thousand_random_targets_within_the_limits(avatars, name):
-    _check_reach_and_limits(avatars[name], 10_000, seed=2024)
+def test_ik_reaches_ten_thousand_random_targets_within_the_limits(avatars, name, chunk):
+    """The 10,000 targets in :data:`SLOW_CHUNKS` seeded runs (parallel test workers share them)."""
+    _check_reach_and_limits(avatars[name], 10_000 // SLOW_CHUNKS, seed=[2024, chunk])
 
 
 def test_an_unreachable_target_is_clamped_to_the_reach_sphere(cmu):
