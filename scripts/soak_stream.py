@@ -94,6 +94,8 @@ def main(argv: list[str] | None = None) -> int:
                 rss = rss_kb(receiver.pid)
                 if rss is not None:
                     samples.append((now - start, rss))
+                    line = f"# {now - start:7.0f} s: sent {sent}, restarts {restarts}, receiver RSS {rss} kB"
+                    print(line, flush=True)
                 next_sample += args.sample_every
             sender.send(frames[sent % len(frames)])
             sent += 1

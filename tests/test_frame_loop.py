@@ -94,6 +94,17 @@ def test_an_interrupt_before_the_first_frame_leaves_nothing(avatar, tmp_path):
     assert reports == [] and list(tmp_path.iterdir()) == []
 
 
+@pytest.fixture
+def python_sigint():
+    """Python's own SIGINT handler for the test. A process started in the background by a
+    non-interactive shell (``cmd &``) inherits SIGINT ignored, and Python then keeps it ignored:
+    there Ctrl-C cannot reach the loop at all, and these tests would not see it."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+@pytest.mark.usefixtures("python_sigint")
 def test_ctrl_c_acts_between_frames_so_the_frame_under_way_is_written(avatar, tmp_path):
     """SIGINT while frame 5 is being made: frame 5 still reaches every sink, then the loop stops."""
     reports: list[LoopOutcome] = []
@@ -108,6 +119,7 @@ def test_ctrl_c_acts_between_frames_so_the_frame_under_way_is_written(avatar, tm
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
 
 
+@pytest.mark.usefixtures("python_sigint")
 def test_a_second_ctrl_c_acts_at_once(avatar, tmp_path):
     """Two signals before the frame ends (a source that blocks): the second raises where it lands."""
 

@@ -209,6 +209,7 @@ class PhysicsStage:
         self._target = np.zeros(len(self._act_q))  # the servos' target (the rate-limited reference)
         self._ramp = dict.fromkeys(SIDES, 1.0)
         self._peak_force = np.zeros(len(self._act_q))  # the largest |actuator force| so far [N m]
+        self._substep_forces = np.zeros((self.substeps, m.nu))
         self._ever_driven = dict.fromkeys(SIDES, False)
 
     # -- state ----------------------------------------------------------------------------------
@@ -296,17 +297,16 @@ class PhysicsStage:
         d.qpos[self._face_q] = ref[self._face_q]  # the face rig is kinematic
         d.qvel[self._face_dof] = 0.0
         deepest = 0.0
-        saturated = 0
-        limit = self._limit * _SATURATED
-        peak = self._peak_force
-        for row in ctrl:
+        forces = self._substep_forces  # each substep's actuator forces, measured after the loop
+        for i, row in enumerate(ctrl):
             d.ctrl[:] = row
             mujoco.mj_step(m, d)
             if d.ncon:  # contacts within the margin have dist > 0: only dist < 0 is penetration
                 deepest = max(deepest, -float(d.contact.dist.min()))
-            force = np.abs(d.actuator_force)
-            saturated += int(np.count_nonzero(force >= limit))
-            np.maximum(peak, force, out=peak)
+            forces[i] = d.actuator_force
+        np.abs(forces, out=forces)
+        saturated = int(np.count_nonzero(forces >= self._limit * _SATURATED))
+        np.maximum(self._peak_force, forces.max(axis=0), out=self._peak_force)
         return PhysicsFrame(self._shown(d.qpos), dict(self._ramp), max(deepest, 0.0), saturated)
 
     def _feedforward(
