@@ -215,8 +215,9 @@ def _random_targets(avatar, n: int, seed: int | list[int]) -> dict[str, float]:
     the body, each held for :data:`FRAMES_PER_TARGET` frames.
 
     Returns the worst hand distance from the body [m] where the simulated hand ends up for each
-    pose (the last frame it is held), over every frame (hands on their way included), and of the
-    poses themselves, and how many poses put a hand inside the body.
+    pose (the last frame it is held) and of the poses themselves, the deepest contact on the way
+    (``any_frame``: the stage's own per-substep measure, >= 0 [m]), and how many poses put a hand
+    inside the body.
     """
     stage = PhysicsStage(avatar, fps=25.0)
     model = stage.model
@@ -229,7 +230,7 @@ def _random_targets(avatar, n: int, seed: int | list[int]) -> dict[str, float]:
     shown = mujoco.MjData(model)
     pairs = _hand_body_pairs(model)
     rng = np.random.default_rng(seed)
-    worst = {"end": np.inf, "any_frame": np.inf, "reference": np.inf, "inside": 0}
+    worst = {"end": np.inf, "any_frame": 0.0, "reference": np.inf, "inside": 0}
     for k in range(n):
         while True:
             q = ready.copy()
@@ -242,11 +243,11 @@ def _random_targets(avatar, n: int, seed: int | list[int]) -> dict[str, float]:
         worst["inside"] += ref_distance < 0.0
         worst["reference"] = min(worst["reference"], ref_distance)
         for _ in range(FRAMES_PER_TARGET):
-            shown.qpos[:] = stage.step(q).qpos
-            mujoco.mj_kinematics(model, shown)
-            distance = _hand_body_distance(model, shown, pairs)
-            worst["any_frame"] = min(worst["any_frame"], distance)
-        worst["end"] = min(worst["end"], distance)
+            frame = stage.step(q)
+            worst["any_frame"] = max(worst["any_frame"], frame.penetration_m)
+        shown.qpos[:] = frame.qpos
+        mujoco.mj_kinematics(model, shown)
+        worst["end"] = min(worst["end"], _hand_body_distance(model, shown, pairs))
     return worst
 
 
