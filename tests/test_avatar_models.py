@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
-import subprocess
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
+from blender_helpers import blender_import, needs_blender
 from bvh_oracle import read_bvh
 from scipy.spatial.transform import Rotation
 
@@ -32,7 +31,6 @@ from retarget.resources import avatar_model_dir
 from retarget.web_avatar import avatar_scene_json
 
 REPO = Path(__file__).resolve().parents[1]
-BLENDER_SCRIPT = REPO / "scripts" / "check_bvh_blender.py"
 SIDES = ("right", "left")
 FK_TOLERANCE_M = 2e-3  # IK: a reachable target is reached within this
 LIMIT_SLACK = 1e-6  # [rad] the QP solver's feasibility tolerance
@@ -301,20 +299,14 @@ def test_bvh_of_a_mapped_model_matches_its_kinematics(avatars, name, tmp_path):
         assert {"right_foot", "right_foot_2"} <= set(motion.names)
 
 
-@pytest.mark.skipif(
-    shutil.which("blender") is None, reason="blender is not on PATH (apt-get install blender)"
-)
+@needs_blender
 @pytest.mark.parametrize("name", MODELS)
 def test_blender_imports_the_bvh_of_a_mapped_model(avatars, name, tmp_path):
     avatar = avatars[name]
     poses = _random_poses(avatar, 6, seed=8)
     path = write_bvh(avatar, poses, tmp_path / "motion.bvh", fps=30.0)
     out = tmp_path / "blender.json"
-    cmd = ["blender", "-b", "--factory-startup", "--python-exit-code", "1", "--python", str(BLENDER_SCRIPT)]
-    cmd += ["--", str(path), str(out), "--scale", "0.01", "--frames", "0", "5"]
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
-    assert result.returncode == 0 and out.is_file(), result.stdout[-3000:] + result.stderr[-3000:]
-    dump = json.loads(out.read_text())
+    dump = blender_import(path, out, [0, 5])
     skeleton = bvh_skeleton(avatar)
     parents = {
         j.name: (skeleton.joints[j.parent].name if j.parent is not None else None) for j in skeleton.joints

@@ -3,18 +3,16 @@ continuity, the real BVH files of ../shared/data/bvh, malformed files, and Blend
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import shutil
 import stat
-import subprocess
 import time
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
+from blender_helpers import blender_import, needs_blender
 from bvh_oracle import parse_bvh, read_bvh
 from scipy.spatial.transform import Rotation
 
@@ -31,7 +29,6 @@ from retarget.export import (
 from retarget.fba.conversion import FbaMap
 
 REPO = Path(__file__).resolve().parents[1]
-BLENDER_SCRIPT = REPO / "scripts" / "check_bvh_blender.py"
 
 FK_TOL_M = 1e-6  # BVH forward kinematics vs MuJoCo body positions
 BLENDER_TOL_M = 1e-3  # Blender's pose bones (float32) vs MuJoCo
@@ -508,9 +505,7 @@ def test_write_replaces_atomically(avatar, tmp_path):
 # -- Blender ----------------------------------------------------------------------------------------
 
 
-@pytest.mark.skipif(
-    shutil.which("blender") is None, reason="blender is not on PATH (apt-get install blender)"
-)
+@needs_blender
 def test_blender_imports_the_hierarchy_and_the_motion(avatar, tmp_path):
     """Blender's default axes (BVH (X, Y, Z) -> Blender (X, -Z, Y)) put our file in MuJoCo's world."""
     n = 12
@@ -519,11 +514,7 @@ def test_blender_imports_the_hierarchy_and_the_motion(avatar, tmp_path):
     path = write_bvh(avatar, poses, tmp_path / "wave.bvh", fps=FPS)
     out = tmp_path / "blender.json"
     frames = [0, 5, n - 1]
-    cmd = ["blender", "-b", "--factory-startup", "--python-exit-code", "1", "--python", str(BLENDER_SCRIPT)]
-    cmd += ["--", str(path), str(out), "--scale", "0.01", "--frames", *map(str, frames)]
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
-    assert result.returncode == 0 and out.is_file(), result.stdout[-3000:] + result.stderr[-3000:]
-    dump = json.loads(out.read_text())
+    dump = blender_import(path, out, frames)
     assert [(b["name"], b["parent"]) for b in dump["bones"]] == [
         (k, v[1]) for k, v in EXPECTED_JOINTS.items()
     ]

@@ -14,15 +14,13 @@ shipped avatar (Mixamo's forearm is the longest, relative to its upper arm).
 
 from __future__ import annotations
 
-import json
-import shutil
-import subprocess
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import numpy.typing as npt
 import pytest
+from blender_helpers import blender_import, needs_blender
 from bvh_oracle import BvhMotion, read_bvh
 
 from retarget import cli
@@ -35,7 +33,6 @@ from retarget.fba.conversion import animation_to_poses
 pytestmark = pytest.mark.shared
 
 REPO = Path(__file__).resolve().parents[1]
-BLENDER_SCRIPT = REPO / "scripts" / "check_bvh_blender.py"
 FOLLOW_TOL_M = 0.02  # the elbow and wrist follow the avatar's within this, beyond the proportion floor
 BLENDER_TOL = 1e-3  # [file unit x 0.01] Blender's float32 pose bones vs the oracle's forward kinematics
 FRAME_STEP = 3  # every third frame of two gestures: 43 poses
@@ -210,9 +207,7 @@ def test_the_motion_is_not_the_reference_pose(shared_data, shipped, tmp_path):
     assert np.ptp(forearm, axis=0).max() > 30.0  # [deg]
 
 
-@pytest.mark.skipif(
-    shutil.which("blender") is None, reason="blender is not on PATH (apt-get install blender)"
-)
+@needs_blender
 @pytest.mark.parametrize("name", BLENDER_FILES)
 def test_blender_imports_the_motion_on_each_shared_skeleton(shared_data, shipped, tmp_path, name):
     """Blender's importer (default axes: BVH (X, Y, Z) -> Blender (X, -Z, Y)) makes the same bones and
@@ -223,11 +218,7 @@ def test_blender_imports_the_motion_on_each_shared_skeleton(shared_data, shipped
     )
     frames = [0, len(poses) // 2, len(poses) - 1]
     out = tmp_path / "blender.json"
-    cmd = ["blender", "-b", "--factory-startup", "--python-exit-code", "1", "--python", str(BLENDER_SCRIPT)]
-    cmd += ["--", str(path), str(out), "--scale", "0.01", "--frames", *map(str, frames)]
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
-    assert result.returncode == 0 and out.is_file(), result.stdout[-3000:] + result.stderr[-3000:]
-    dump = json.loads(out.read_text())
+    dump = blender_import(path, out, frames)
     motion = read_bvh(path)
     parents = {
         j.name: (motion.joints[j.parent].name if j.parent is not None else None) for j in motion.joints

@@ -29,8 +29,8 @@ def keyframe_qpos(
         if joint.kind == "hinge":
             q[joint.qpos_index] = np.radians(value)
         else:
-            if joint.fap is None:
-                raise RetargetError(f"slide joint {name} carries no FAP to give its unit")
+            if joint.fap is None or avatar.fapu is None:
+                raise RetargetError(f"slide joint {name} carries no FAP (or its avatar no FAPU) to give its unit")
             q[joint.qpos_index] = value * avatar.fapu.unit(FAPS[joint.fap - 1].units)
     return q
 

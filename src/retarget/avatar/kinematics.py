@@ -97,11 +97,7 @@ def arm_reach(
     data = mujoco.MjData(model)
     base = model.qpos0.copy() if base_qpos is None else np.array(base_qpos, dtype=np.float64)
     index = np.asarray(qpos_index, dtype=np.intp)
-    jnt = [int(np.flatnonzero(model.jnt_qposadr == i)[0]) for i in index]
-    lo, hi = model.jnt_range[jnt, 0], model.jnt_range[jnt, 1]
-    limited = model.jnt_limited[jnt].astype(bool)
-    lo = np.where(limited, lo, -math.pi)
-    hi = np.where(limited, hi, math.pi)
+    lo, hi = _sampling_range(model, index)
     rng = np.random.default_rng(seed)
     candidates = [np.clip(np.zeros(len(index)), lo, hi)] + [rng.uniform(lo, hi) for _ in range(REACH_SAMPLES)]
     best = 0.0
@@ -118,11 +114,7 @@ def hand_jacobian_rank(
 ) -> int:
     """The largest rank of the hand site's position Jacobian over the arm joints, at random poses."""
     data = mujoco.MjData(model)
-    jnt = [int(np.flatnonzero(model.jnt_qposadr == i)[0]) for i in qpos_index]
-    lo, hi = model.jnt_range[jnt, 0], model.jnt_range[jnt, 1]
-    limited = model.jnt_limited[jnt].astype(bool)
-    lo = np.where(limited, lo, -math.pi)
-    hi = np.where(limited, hi, math.pi)
+    lo, hi = _sampling_range(model, qpos_index)
     rng = np.random.default_rng(seed)
     jacp = np.zeros((3, model.nv))
     best = 0
@@ -134,3 +126,14 @@ def hand_jacobian_rank(
         mujoco.mj_jacSite(model, data, jacp, None, site)
         best = max(best, int(np.linalg.matrix_rank(jacp[:, list(dof_index)], tol=1e-6)))
     return best
+
+
+def _sampling_range(
+    model: mujoco.MjModel, qpos_index: Sequence[int] | npt.NDArray[np.intp]
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Where random poses are drawn: per qpos entry its joint's range, [-pi, pi] when unlimited."""
+    jnt = [int(np.flatnonzero(model.jnt_qposadr == i)[0]) for i in qpos_index]
+    limited = model.jnt_limited[jnt].astype(bool)
+    lo = np.where(limited, model.jnt_range[jnt, 0], -math.pi)
+    hi = np.where(limited, model.jnt_range[jnt, 1], math.pi)
+    return lo, hi

@@ -152,6 +152,13 @@ class _SideState:
     seeds: list[npt.NDArray[np.float64]] = field(default_factory=list)
 
 
+def _position_task(frame_name: str, frame_type: str) -> mink.FrameTask:
+    """A mink task on a frame's position only (its orientation free)."""
+    return mink.FrameTask(
+        frame_name=frame_name, frame_type=frame_type, position_cost=1.0, orientation_cost=0.0, lm_damping=1e-6
+    )
+
+
 class HandIK:
     """Solves both hands' positions frame by frame, warm-started from the previous frame.
 
@@ -167,16 +174,7 @@ class HandIK:
         model = self.arms.model
         self.configuration = mink.Configuration(model)
         self._posture_q = self.arms.from_full(avatar.keyframe("ready"))
-        self.hand_tasks = {
-            side: mink.FrameTask(
-                frame_name=self.arms.hand_site[side],
-                frame_type="site",
-                position_cost=1.0,
-                orientation_cost=0.0,
-                lm_damping=1e-6,
-            )
-            for side in SIDES
-        }
+        self.hand_tasks = {side: _position_task(self.arms.hand_site[side], "site") for side in SIDES}
         self.posture_task = mink.PostureTask(model=model, cost=self.settings.posture_cost)
         self.posture_task.set_target(self._posture_q)
         self.limits = self._make_limits(model)
@@ -223,23 +221,8 @@ class HandIK:
         self._seed_limit = mink.ConfigurationLimit(model=model, gain=0.95, min_distance_from_limits=0.0)
         self._seed_tasks = {
             side: [
-                mink.FrameTask(
-                    frame_name=body,
-                    frame_type="body",
-                    position_cost=1.0,
-                    orientation_cost=0.0,
-                    lm_damping=1e-6,
-                )
-                for body in (self.arms.elbow_body[side] or self.arms.shoulder_body[side],)
-            ]
-            + [
-                mink.FrameTask(
-                    frame_name=self.arms.hand_site[side],
-                    frame_type="site",
-                    position_cost=1.0,
-                    orientation_cost=0.0,
-                    lm_damping=1e-6,
-                )
+                _position_task(self.arms.elbow_body[side] or self.arms.shoulder_body[side], "body"),
+                _position_task(self.arms.hand_site[side], "site"),
             ]
             for side in SIDES
         }
