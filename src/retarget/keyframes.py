@@ -30,7 +30,7 @@ def keyframe_qpos(
             q[joint.qpos_index] = np.radians(value)
         else:
             if joint.fap is None or avatar.fapu is None:
-                raise RetargetError(f"slide joint {name} carries no FAP (or its avatar no FAPU) to give its unit")
+                raise RetargetError(f"slide joint {name}: no FAP (or no FAPU on the avatar) gives its unit")
             q[joint.qpos_index] = value * avatar.fapu.unit(FAPS[joint.fap - 1].units)
     return q
 
