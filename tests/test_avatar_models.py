@@ -22,7 +22,13 @@ from retarget import cli
 from retarget.avatar import load_avatar, load_avatar_model, load_map
 from retarget.behaviours.gestures import load_gesture
 from retarget.export import bvh_skeleton, write_bvh
-from retarget.fba.conversion import FbaMap, animation_to_poses, poses_to_animations
+from retarget.fba.conversion import (
+    FbaMap,
+    FbaPoser,
+    animation_frames,
+    animation_to_poses,
+    poses_to_animations,
+)
 from retarget.ik import HandIK
 from retarget.net.vmc import VmcPoser
 from retarget.physics import PhysicsStage
@@ -375,6 +381,18 @@ def test_bap_ids_of_the_cmu_map_round_trip(cmu):
     # head rotation FAPs are the sum of the neck and head joints
     yaw = sum(poses[:, cmu.joint(n).qpos_index] for n in ("lowerneckry", "upperneckry", "headry"))
     np.testing.assert_allclose(fap.values[:, 48] * 1e-5, yaw, atol=1e-5)
+
+
+def test_a_stream_moves_a_mapped_avatars_arms_frame_by_frame(cmu):
+    """`play` and `receive` pose frame by frame (FbaPoser): the CMU shoulders (no BAP ids) move
+    there too, and the frames equal the whole-file conversion's."""
+    bap = read_first(load_gesture("greeting", avatar=cmu).files, "bap")
+    poser = FbaPoser(cmu)
+    streamed = np.array([poser.pose(**frame) for frame in animation_frames(bap, None)])
+    whole, _ = animation_to_poses(cmu, bap=bap)
+    np.testing.assert_array_equal(streamed, whole)
+    shoulder = [j.qpos_index for j in cmu.arm_joints("right") if j.bap is None]
+    assert shoulder and np.ptp(streamed[:, shoulder], axis=0).max() > 0.3
 
 
 @pytest.mark.parametrize("name", MODELS)

@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from retarget.avatar import Avatar, JointSpec
+from retarget.avatar import SIDES, Avatar, JointSpec
 from retarget.exceptions import FbaError
 from retarget.fba.fapu import AU_RAD
 from retarget.fba.io import FbaAnimation
@@ -216,6 +216,8 @@ class FbaPoser:
 
     A parameter not sent keeps its value, as an MPEG-4 decoder does; the first frame starts from
     the rest pose. Each pose shown is clipped to the joint limits, and the clipped values counted.
+    On a mapped avatar whose arms carry no BAP ids, those arms follow the shipped avatar's hands
+    through the IK (:class:`_ArmsByHands`): in a file and in a stream alike.
 
     Args:
         avatar: the avatar.
@@ -228,6 +230,8 @@ class FbaPoser:
         self._clipped = np.zeros(avatar.model.nq, dtype=np.int64)
         self.frames = 0
         self._neck_bap_index = np.array([i - 1 for i in self._map.neck_bap_ids], dtype=np.intp)
+        by_hands = [side for side in SIDES if any(j.bap is None for j in avatar.arm_joints(side))]
+        self._arms = _ArmsByHands(avatar, by_hands) if avatar.source is not None and by_hands else None
 
     def pose(
         self,
@@ -249,6 +253,10 @@ class FbaPoser:
             self._map.apply_faps(fap_values, fap_mask, self._q, neck_from_baps=neck_from_baps)
         shown = self._q.copy()
         self._clipped += self._map.clip(shown)
+        if self._arms is not None:
+            self._arms.pose(
+                shown, bap_values=bap_values, bap_mask=bap_mask, fap_values=fap_values, fap_mask=fap_mask
+            )
         self.frames += 1
         return shown
 
@@ -273,9 +281,7 @@ def animation_to_poses(
     and the shorter holds its last frame.
 
     A mapped avatar (another model) whose map gives some arm's IK joints no BAP ids follows the
-    shipped avatar's hand instead: the animation is played on the shipped avatar, whose hand
-    positions, taken from its shoulder and scaled by the avatar's
-    :attr:`~retarget.avatar.Avatar.size_ratio`, are that arm's IK targets (:func:`arms_by_hands`).
+    shipped avatar's hand instead (:class:`FbaPoser` does, frame by frame: :class:`_ArmsByHands`).
 
     Returns:
         (n_frames, nq) poses [rad, m] and a report of the values clipped to joint limits.
@@ -286,12 +292,6 @@ def animation_to_poses(
     poser = FbaPoser(avatar)
     for k, frame in enumerate(animation_frames(bap, fap)):
         poses[k] = poser.pose(**frame)
-    by_hands = [side for side in ("right", "left") if any(j.bap is None for j in avatar.arm_joints(side))]
-    if avatar.source is not None and by_hands:
-        from retarget.avatar import load_avatar
-
-        shipped, _ = animation_to_poses(load_avatar(), bap=bap, fap=fap)
-        poses = arms_by_hands(avatar, shipped, poses, sides=by_hands)
     report = poser.report()
     if report.total:
         logger.info("clipped %d joint values to the avatar's limits: %s", report.total, report.clipped)
@@ -329,50 +329,49 @@ def animation_frames(bap: FbaAnimation | None, fap: FbaAnimation | None) -> Iter
         yield frame
 
 
-def arms_by_hands(
-    avatar: Avatar,
-    shipped_poses: npt.ArrayLike,
-    poses: npt.ArrayLike,
-    *,
-    sides: tuple[str, ...] | list[str] = ("right", "left"),
-    iterations: int = 12,
-) -> npt.NDArray[np.float64]:
-    """``poses`` of a mapped avatar with the arms of ``sides`` put where the shipped avatar's hands are.
+class _ArmsByHands:
+    """The arms of a mapped avatar put where the shipped avatar's hands are, frame by frame.
 
-    Per frame, the shipped avatar's hand position relative to its shoulder, times the avatar's
-    ``size_ratio``, from the avatar's shoulder, is that hand's IK target (warm-started from frame
-    to frame, ``iterations`` QP steps each).
+    For arms whose IK joints carry no BAP ids (another model's shoulders): the same FBA frame is
+    played on the shipped avatar; its hand position relative to its shoulder, times the avatar's
+    :attr:`~retarget.avatar.Avatar.size_ratio`, from the avatar's shoulder, is that hand's IK
+    target (warm-started from frame to frame, ``iterations`` QP steps each).
 
     Args:
         avatar: the mapped avatar.
-        shipped_poses: (n, nq_shipped) poses of the shipped avatar.
-        poses: (n, nq) poses of ``avatar`` (their other joints are kept).
         sides: the arms to pose.
         iterations: IK iterations per frame.
     """
-    from retarget.avatar import load_avatar
-    from retarget.ik import HandIK
 
-    shipped = load_avatar()
-    ref = np.asarray(shipped_poses, dtype=np.float64)
-    out = np.array(poses, dtype=np.float64)
-    ik = HandIK(avatar)
-    rest = avatar.new_data()
-    shoulders = {side: avatar.shoulder_position(rest, side) for side in sides}
-    data = mujoco.MjData(shipped.model)
-    for k, q in enumerate(ref):
-        data.qpos[:] = q
+    def __init__(self, avatar: Avatar, sides: list[str], *, iterations: int = 12) -> None:
+        from retarget.avatar import load_avatar
+        from retarget.ik import HandIK
+
+        self.avatar = avatar
+        self.sides = tuple(sides)
+        self.iterations = iterations
+        self.shipped = load_avatar()
+        self._shipped_poser = FbaPoser(self.shipped)
+        self._ik = HandIK(avatar)
+        rest = avatar.new_data()
+        self._shoulders = {side: avatar.shoulder_position(rest, side) for side in self.sides}
+        self._index = {side: [j.qpos_index for j in avatar.arm_joints(side)] for side in self.sides}
+        self._data = mujoco.MjData(self.shipped.model)
+
+    def pose(self, qpos: npt.NDArray[np.float64], **frame: Any) -> None:
+        """Set the arms of ``qpos`` (the avatar's pose of this frame) in place from the FBA ``frame``."""
+        shipped, data = self.shipped, self._data
+        data.qpos[:] = self._shipped_poser.pose(**frame)
         mujoco.mj_kinematics(shipped.model, data)
+        ratio = self.avatar.size_ratio
         targets = {
-            side: shoulders[side]
-            + avatar.size_ratio * (shipped.hand_position(data, side) - shipped.shoulder_position(data, side))
-            for side in sides
+            side: self._shoulders[side]
+            + ratio * (shipped.hand_position(data, side) - shipped.shoulder_position(data, side))
+            for side in self.sides
         }
-        result = ik.solve(targets, max_iterations=iterations)
-        for side in sides:
-            index = [j.qpos_index for j in avatar.arm_joints(side)]
-            out[k, index] = result.qpos[index]
-    return out
+        result = self._ik.solve(targets, max_iterations=self.iterations)
+        for side in self.sides:
+            qpos[self._index[side]] = result.qpos[self._index[side]]
 
 
 def poses_to_animations(
