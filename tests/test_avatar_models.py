@@ -384,7 +384,7 @@ def test_bap_ids_of_the_cmu_map_round_trip(cmu):
 
 
 def test_a_stream_moves_a_mapped_avatars_arms_frame_by_frame(cmu):
-    """`play` and `receive` pose frame by frame (FbaPoser): the CMU shoulders (no BAP ids) move
+    """`play` and `gesture` pose frame by frame (FbaPoser): the CMU shoulders (no BAP ids) move
     there too, and the frames equal the whole-file conversion's."""
     bap = read_first(load_gesture("greeting", avatar=cmu).files, "bap")
     poser = FbaPoser(cmu)
