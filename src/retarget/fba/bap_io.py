@@ -19,16 +19,14 @@ the caller passes ``source_unit=BAP_UNIT_VRENG_DEGREES``.
 from __future__ import annotations
 
 import logging
-import math
 from pathlib import Path
-from types import TracebackType
 
 import numpy as np
 import numpy.typing as npt
 
 from retarget.exceptions import FbaError, FbaFormatError
 from retarget.fba import _text
-from retarget.fba.frames_file import FramesFile
+from retarget.fba.frames_file import FbaTextWriter
 from retarget.fba.io import (
     BAP_UNIT_STANDARD,
     BAP_UNIT_VRENG_DEGREES,
@@ -179,7 +177,7 @@ def read_bap(path: str | Path, *, source_unit: str | None = None) -> FbaAnimatio
     return parse_bap(_text.load(path), source_unit=source_unit)
 
 
-class BapWriter:
+class BapWriter(FbaTextWriter):
     """Writes a standard ``.bap`` text file frame by frame (see :func:`write_bap` for the format).
 
     Frames are written as they come; :meth:`close` writes the header with the frame count and
@@ -201,25 +199,8 @@ class BapWriter:
     def __init__(self, path: str | Path, *, name: str, fps: float, version: str = "3.2") -> None:
         if version not in WRITE_VERSIONS:
             raise FbaError(f"BAP version must be one of {sorted(WRITE_VERSIONS)}, got {version!r}")
-        if not (math.isfinite(fps) and fps > 0):
-            raise FbaError(f"a BAP file needs a positive frame rate [frames/s], got {fps!r}")
-        self.version = version
-        self.name = name
-        self.fps = float(fps)
+        super().__init__(path, name=name, fps=fps, kind="BAP", version=version)
         self._n_flags = WRITE_VERSIONS[version]
-        self._file = FramesFile(path)
-        self._mask_key = b""
-        self._mask_line = ""
-
-    @property
-    def path(self) -> Path:
-        """The file written."""
-        return self._file.path
-
-    @property
-    def frames(self) -> int:
-        """Frames written so far."""
-        return self._file.frames
 
     def write(self, values: npt.ArrayLike, mask: npt.ArrayLike, *, number: int | None = None) -> None:
         """Append one frame.
@@ -252,28 +233,6 @@ class BapWriter:
         number = self.frames if number is None else number
         value_line = " ".join([str(int(number)), *(str(int(v)) for v in row_values[row_mask])])
         self._file.write_frame(self._mask_line, value_line)
-
-    def close(self) -> Path:
-        """Write the header and make the file appear under its name; returns the path."""
-        return self._file.commit(_text.header_text(self.version, self.name, self.fps, self.frames))
-
-    def discard(self) -> None:
-        """Drop the frames written: no file appears (idempotent)."""
-        self._file.discard()
-
-    def __enter__(self) -> BapWriter:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if exc_type is None and self._file.open:
-            self.close()
-        else:
-            self.discard()
 
 
 def write_bap(anim: FbaAnimation, path: str | Path, *, version: str = "3.2") -> Path:

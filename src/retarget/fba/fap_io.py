@@ -15,16 +15,14 @@ masked FAP 3-68. Quirks read:
 from __future__ import annotations
 
 import itertools
-import math
 from pathlib import Path
-from types import TracebackType
 
 import numpy as np
 import numpy.typing as npt
 
 from retarget.exceptions import FbaError, FbaFormatError
 from retarget.fba import _text
-from retarget.fba.frames_file import FramesFile
+from retarget.fba.frames_file import FbaTextWriter
 from retarget.fba.io import FAP_UNIT, FbaAnimation
 from retarget.fba.tables import NUM_FAPS
 
@@ -131,7 +129,7 @@ def read_fap(path: str | Path) -> FbaAnimation:
     return parse_fap(_text.load(path))
 
 
-class FapWriter:
+class FapWriter(FbaTextWriter):
     """Writes a standard version 2.1 ``.fap`` text file (68 flags) frame by frame.
 
     See :func:`write_fap` for the format, and :class:`~retarget.fba.bap_io.BapWriter` for the way
@@ -149,23 +147,7 @@ class FapWriter:
     """
 
     def __init__(self, path: str | Path, *, name: str, fps: float) -> None:
-        if not (math.isfinite(fps) and fps > 0):
-            raise FbaError(f"a FAP file needs a positive frame rate [frames/s], got {fps!r}")
-        self.name = name
-        self.fps = float(fps)
-        self._file = FramesFile(path)
-        self._mask_key = b""
-        self._mask_line = ""
-
-    @property
-    def path(self) -> Path:
-        """The file written."""
-        return self._file.path
-
-    @property
-    def frames(self) -> int:
-        """Frames written so far."""
-        return self._file.frames
+        super().__init__(path, name=name, fps=fps, kind="FAP", version=WRITE_VERSION)
 
     def write(
         self,
@@ -215,28 +197,6 @@ class FapWriter:
             tokens += [str(int(v)) for v in expressions]
         tokens += [str(int(v)) for v in row_values[2:][row_mask[2:]]]
         self._file.write_frame(self._mask_line, " ".join(tokens))
-
-    def close(self) -> Path:
-        """Write the header and make the file appear under its name; returns the path."""
-        return self._file.commit(_text.header_text(WRITE_VERSION, self.name, self.fps, self.frames))
-
-    def discard(self) -> None:
-        """Drop the frames written: no file appears (idempotent)."""
-        self._file.discard()
-
-    def __enter__(self) -> FapWriter:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if exc_type is None and self._file.open:
-            self.close()
-        else:
-            self.discard()
 
 
 def write_fap(anim: FbaAnimation, path: str | Path) -> Path:

@@ -13,13 +13,16 @@ no placeholder: a zero-padded count or trailing blanks differ from what other to
 
 from __future__ import annotations
 
+import math
 import shutil
 import tempfile
 from pathlib import Path
 from types import TracebackType
+from typing import TypeVar
 
 from retarget.atomic import AtomicFile
 from retarget.exceptions import FbaError
+from retarget.fba._text import header_text
 
 _COPY_CHUNK = 1 << 20  # bytes
 
@@ -84,3 +87,67 @@ class FramesFile:
         tb: TracebackType | None,
     ) -> None:
         self.discard()
+
+
+_Writer = TypeVar("_Writer", bound="FbaTextWriter")
+
+
+class FbaTextWriter:
+    """The part of the ``.bap`` and ``.fap`` writers that is the same: file, header, mask line.
+
+    :class:`~retarget.fba.bap_io.BapWriter` and :class:`~retarget.fba.fap_io.FapWriter` write
+    through a :class:`FramesFile`, the header on :meth:`close`, and keep the mask line while the
+    mask stays the same. As a context manager, a clean exit closes and an exception discards.
+
+    Args:
+        path: the file to write (replaced if it exists); its folder must exist.
+        name: the header's sequence name.
+        fps: frame rate [frames/s].
+        kind: ``"BAP"`` or ``"FAP"`` (for the error message).
+        version: the header's format version.
+
+    Raises:
+        FbaError: a frame rate that is not positive.
+    """
+
+    def __init__(self, path: str | Path, *, name: str, fps: float, kind: str, version: str) -> None:
+        if not (math.isfinite(fps) and fps > 0):
+            raise FbaError(f"a {kind} file needs a positive frame rate [frames/s], got {fps!r}")
+        self.name = name
+        self.fps = float(fps)
+        self.version = version
+        self._file = FramesFile(path)
+        self._mask_key = b""
+        self._mask_line = ""
+
+    @property
+    def path(self) -> Path:
+        """The file written."""
+        return self._file.path
+
+    @property
+    def frames(self) -> int:
+        """Frames written so far."""
+        return self._file.frames
+
+    def close(self) -> Path:
+        """Write the header and make the file appear under its name; returns the path."""
+        return self._file.commit(header_text(self.version, self.name, self.fps, self.frames))
+
+    def discard(self) -> None:
+        """Drop the frames written: no file appears (idempotent)."""
+        self._file.discard()
+
+    def __enter__(self: _Writer) -> _Writer:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is None and self._file.open:
+            self.close()
+        else:
+            self.discard()
