@@ -285,27 +285,14 @@ def test_memory_stays_flat_on_a_long_live_source(tmp_path, small_clip):
 def test_memory_stays_flat_while_receiving_a_long_stream(tmp_path):
     """3,000 frames over UDP to receive(): RSS from frame 500 to 3,000 grows by at most
     RECEIVE_GROWTH_BOUND_KB (the receiver kept 4.3 kB a frame until the end)."""
+    from receiver_helpers import ReceiverThread
+
     from retarget.avatar import load_avatar
-    from retarget.streaming import FrameStreamer, receive
+    from retarget.streaming import FrameStreamer
 
     avatar = load_avatar()
-    ready = threading.Event()
-    port: list[int] = []
-    outcome: dict = {}
-
-    def listen() -> None:
-        outcome["result"] = receive(
-            ("127.0.0.1", 0),
-            tmp_path / "received",
-            idle_timeout_s=1.0,
-            render=False,
-            on_ready=lambda p: (port.append(p), ready.set()),
-        )
-
-    thread = threading.Thread(target=listen, daemon=True)
-    thread.start()
-    assert ready.wait(10)
-    streamer = FrameStreamer(avatar, ("127.0.0.1", port[0]), None)
+    receiver = ReceiverThread(("127.0.0.1", 0), tmp_path / "received", idle_timeout_s=1.0, render=False)
+    streamer = FrameStreamer(avatar, ("127.0.0.1", receiver.port), None)
     joint = avatar.joint("r_shoulder_flexion").qpos_index
     rss: dict[int, int] = {}
     try:
@@ -319,8 +306,7 @@ def test_memory_stays_flat_while_receiving_a_long_stream(tmp_path):
                 rss[k + 1] = _rss_kb()
     finally:
         streamer.close()
-    thread.join(30)
-    result = outcome["result"]
+    result = receiver.join()
     assert result.frames == 3000 and result.stats.lost == 0
     growth = rss[3000] - rss[500]
     assert growth < RECEIVE_GROWTH_BOUND_KB, f"RSS grew {growth} kB over 2,500 received frames"

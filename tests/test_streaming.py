@@ -6,11 +6,11 @@ import os
 import socket
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
 import pytest
+from receiver_helpers import ReceiverThread
 
 from retarget import cli
 from retarget.avatar import load_avatar
@@ -19,7 +19,7 @@ from retarget.fba import read_bap
 from retarget.net import FbaDecoder, FbaReceiver
 from retarget.net.codec import BAP_QUANT_STEP
 from retarget.run import run
-from retarget.streaming import FrameStreamer, parse_address, receive
+from retarget.streaming import FrameStreamer, parse_address
 
 #: The issue's target for BAP plus FAP (UDP payload; scripts/bench_bandwidth.py reports the clips).
 TARGET_BITS_PER_S = 2000
@@ -50,26 +50,10 @@ def _stream_head_nodding(streamer: FrameStreamer, shared_data, tmp_path, frames:
 
 def test_sent_and_received_animation_agree_within_the_quantisation_step(tmp_path, shared_data):
     avatar = load_avatar()
-    ready = threading.Event()
-    port: list[int] = []
-    outcome: dict = {}
-
-    def listen() -> None:
-        outcome["result"] = receive(
-            ("127.0.0.1", 0),
-            tmp_path / "received",
-            idle_timeout_s=1.5,
-            render=False,
-            on_ready=lambda p: (port.append(p), ready.set()),
-        )
-
-    thread = threading.Thread(target=listen, daemon=True)
-    thread.start()
-    assert ready.wait(10)
-    streamer = FrameStreamer(avatar, ("127.0.0.1", port[0]), None)
+    receiver = ReceiverThread(("127.0.0.1", 0), tmp_path / "received", idle_timeout_s=1.5, render=False)
+    streamer = FrameStreamer(avatar, ("127.0.0.1", receiver.port), None)
     sent = _stream_head_nodding(streamer, shared_data, tmp_path, 120)
-    thread.join(30)
-    result = outcome["result"]
+    result = receiver.join()
     assert result.frames == sent.frames == 120 and result.stats.lost == 0
     assert streamer.sender is not None
     _assert_within_half_step(tmp_path, streamer.encoder.quant_scale)
@@ -123,24 +107,17 @@ def test_websocket_stream_reaches_a_client_joining_before_the_first_frame(tmp_pa
     avatar = load_avatar()
     streamer = FrameStreamer(avatar, None, None, ws_listen=("127.0.0.1", 0))
     assert streamer.websocket is not None
-    outcome: dict = {}
-
-    def listen() -> None:
-        outcome["result"] = receive(
-            streamer.websocket.url,
-            tmp_path / "received",
-            idle_timeout_s=3.0,
-            render=False,
-            png_dir=tmp_path / "png",
-        )
-
-    thread = threading.Thread(target=listen, daemon=True)
-    thread.start()
+    receiver = ReceiverThread(
+        streamer.websocket.url,
+        tmp_path / "received",
+        idle_timeout_s=3.0,
+        render=False,
+        png_dir=tmp_path / "png",
+    )
     assert streamer.websocket.wait_for_client(10)
     assert streamer.websocket.clients == 1
     sent = _stream_head_nodding(streamer, shared_data, tmp_path, 60)
-    thread.join(30)
-    result = outcome["result"]
+    result = receiver.join()
     assert result.frames == sent.frames == 60 and result.stats.dropped_total == 0
     assert len(list((tmp_path / "png").glob("frame_*.png"))) == 60
     _assert_within_half_step(tmp_path, streamer.encoder.quant_scale)
@@ -172,27 +149,15 @@ def test_websocket_client_joining_mid_stream_decodes_from_its_first_frame(tmp_pa
     for k in range(10):  # nobody listens yet
         send(k)
     bytes_before_join = streamer.bytes
-    outcome: dict = {}
-
-    def listen() -> None:
-        try:
-            outcome["result"] = receive(
-                streamer.websocket.url, tmp_path / "received", idle_timeout_s=3.0, render=False
-            )
-        except RetargetError as err:  # e.g. nothing decodable arrived
-            outcome["error"] = err
-
-    thread = threading.Thread(target=listen, daemon=True)
-    thread.start()
+    receiver = ReceiverThread(streamer.websocket.url, tmp_path / "received", idle_timeout_s=3.0, render=False)
     assert streamer.websocket.wait_for_client(10)
     try:
         for k in range(10, 30):
             send(k)
     finally:
         streamer.close()
-    thread.join(30)
-    assert "error" not in outcome, outcome.get("error")
-    result = outcome["result"]
+    result = receiver.join()
+    assert receiver.error is None, receiver.error  # e.g. nothing decodable arrived
     assert result.frames == 20 and result.stats.dropped_total == 0
     # the WebSocket client got exactly the packets counted from the join on
     assert result.stats.bytes == streamer.bytes - bytes_before_join
