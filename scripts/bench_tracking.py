@@ -82,25 +82,32 @@ def encode_copy(path: Path, size: tuple[int, int], folder: Path) -> Path:
     return out
 
 
+def _decoded(source: VideoFileSource, size: tuple[int, int] | None, max_frames: int | None):  # noqa: ANN202
+    """Yield (image, timestamp [s], decode time [s]) per frame, resized to ``size`` when given."""
+    resized = None if size is None else np.empty((size[1], size[0], 3), np.uint8)
+    count = 0
+    while max_frames is None or count < max_frames:
+        t0 = time.perf_counter()
+        frame = source.read()
+        if frame is None:
+            return
+        image = frame.image
+        if resized is not None:
+            image = cv2.resize(image, size, dst=resized, interpolation=cv2.INTER_LINEAR)
+        count += 1
+        yield image, frame.timestamp_s, time.perf_counter() - t0
+
+
 def bench_clip(path: Path, size: tuple[int, int] | None, max_frames: int | None) -> dict:
     """Decode and track one clip at one size; per-frame times in milliseconds."""
     tracker = Tracker()
     decode_ms, track_ms = [], []
-    resized = None if size is None else np.empty((size[1], size[0], 3), np.uint8)
     with VideoFileSource(path, threads=1) as source:
-        while max_frames is None or len(decode_ms) < max_frames:
-            t0 = time.perf_counter()
-            frame = source.read()
-            if frame is None:
-                break
-            image = frame.image
-            if resized is not None:
-                image = cv2.resize(image, size, dst=resized, interpolation=cv2.INTER_LINEAR)
+        for image, timestamp_s, decode_s in _decoded(source, size, max_frames):
             t1 = time.perf_counter()
-            tracker.process(image, frame.timestamp_s)
-            t2 = time.perf_counter()
-            decode_ms.append((t1 - t0) * 1e3)
-            track_ms.append((t2 - t1) * 1e3)
+            tracker.process(image, timestamp_s)
+            track_ms.append((time.perf_counter() - t1) * 1e3)
+            decode_ms.append(decode_s * 1e3)
         native = source.size
     decode = np.asarray(decode_ms)
     track = np.asarray(track_ms)
@@ -133,19 +140,12 @@ def bench_ab(path: Path, size: tuple[int, int] | None, max_frames: int | None, b
     """Track each decoded frame with the baseline's tracker, then the current one [ms per frame]."""
     old, new = baseline.Tracker(), Tracker()
     old_ms, new_ms = [], []
-    resized = None if size is None else np.empty((size[1], size[0], 3), np.uint8)
     with VideoFileSource(path, threads=1) as source:
-        while max_frames is None or len(new_ms) < max_frames:
-            frame = source.read()
-            if frame is None:
-                break
-            image = frame.image
-            if resized is not None:
-                image = cv2.resize(image, size, dst=resized, interpolation=cv2.INTER_LINEAR)
+        for image, timestamp_s, _ in _decoded(source, size, max_frames):
             t0 = time.perf_counter()
-            old.process(image, frame.timestamp_s)
+            old.process(image, timestamp_s)
             t1 = time.perf_counter()
-            new.process(image, frame.timestamp_s)
+            new.process(image, timestamp_s)
             t2 = time.perf_counter()
             old_ms.append((t1 - t0) * 1e3)
             new_ms.append((t2 - t1) * 1e3)

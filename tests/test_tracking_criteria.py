@@ -69,11 +69,16 @@ def test_no_head_is_invented(shared_data: Path, tmp_path_factory: pytest.TempPat
     assert s.head.false_positive_rate <= MAX_INVENTED_HEAD_RATE
 
 
+def _assert_hands(s, min_coverage: float, max_error_pct: float) -> None:  # noqa: ANN001 - a clip score
+    """Each hand covers at least ``min_coverage`` of the reference's frames, within ``max_error_pct``."""
+    for side, hand in s.hands.items():
+        assert hand.coverage >= min_coverage, f"{side}: {hand.coverage:.0%}"
+        assert hand.error_pct <= max_error_pct, f"{side}: {hand.error_pct:.1f} %"
+
+
 def test_comprendpas_hands(shared_data: Path, tmp_path_factory: pytest.TempPathFactory) -> None:
     s = score(shared_data, "comprendpas.mpg", tmp_path_factory)
-    for side, hand in s.hands.items():
-        assert hand.coverage >= ARMS_MIN_COVERAGE, f"{side}: {hand.coverage:.0%}"
-        assert hand.error_pct <= ARMS_MAX_ERROR_PCT, f"{side}: {hand.error_pct:.1f} %"
+    _assert_hands(s, ARMS_MIN_COVERAGE, ARMS_MAX_ERROR_PCT)
 
 
 @pytest.mark.xfail(
@@ -85,9 +90,7 @@ def test_comprendpas_hands(shared_data: Path, tmp_path_factory: pytest.TempPathF
 )
 def test_soup_hands(shared_data: Path, tmp_path_factory: pytest.TempPathFactory) -> None:
     s = score(shared_data, "SOUP.mp4", tmp_path_factory)
-    for side, hand in s.hands.items():
-        assert hand.coverage >= ARMS_MIN_COVERAGE, f"{side}: {hand.coverage:.0%}"
-        assert hand.error_pct <= ARMS_MAX_ERROR_PCT, f"{side}: {hand.error_pct:.1f} %"
+    _assert_hands(s, ARMS_MIN_COVERAGE, ARMS_MAX_ERROR_PCT)
 
 
 @pytest.mark.xfail(
@@ -99,9 +102,7 @@ def test_soup_hands(shared_data: Path, tmp_path_factory: pytest.TempPathFactory)
 )
 def test_liveportrait_s20_hands(shared_data: Path, tmp_path_factory: pytest.TempPathFactory) -> None:
     s = score(shared_data, "liveportrait_s20.mp4", tmp_path_factory)
-    for side, hand in s.hands.items():
-        assert hand.coverage >= S20_MIN_COVERAGE, f"{side}: {hand.coverage:.0%}"
-        assert hand.error_pct <= S20_MAX_ERROR_PCT, f"{side}: {hand.error_pct:.1f} %"
+    _assert_hands(s, S20_MIN_COVERAGE, S20_MAX_ERROR_PCT)
 
 
 def test_hagrid_heads_land_in_the_face_box(shared_data: Path) -> None:
