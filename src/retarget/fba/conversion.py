@@ -231,7 +231,7 @@ class FbaPoser:
         self.frames = 0
         self._neck_bap_index = np.array([i - 1 for i in self._map.neck_bap_ids], dtype=np.intp)
         by_hands = [side for side in SIDES if any(j.bap is None for j in avatar.arm_joints(side))]
-        self._arms = _ArmsByHands(avatar, by_hands) if avatar.source is not None and by_hands else None
+        self._arms = _ArmsByHands(avatar, by_hands) if by_hands else None  # never the shipped avatar
 
     def pose(
         self,

@@ -456,6 +456,8 @@ class HandIK:
         """
         data = self.configuration.data
         mujoco.mj_collision(self.arms.model, data)
+        if not data.ncon:  # the usual case: no contact, no arrays built
+            return set()
         geoms = np.concatenate([data.contact.geom1[: data.ncon], data.contact.geom2[: data.ncon]])
         return {self._geom_side[g] for g in geoms.tolist() if g in self._geom_side}
 
