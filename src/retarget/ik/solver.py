@@ -535,6 +535,10 @@ class HandIK:
         wins over one inside it. An end farther from the target never wins because it keeps the
         margin: with the target inside the body (a hand over the mouth) that swapped a stable
         contact for a distant pose every few frames, the arm jumping 0.5 rad back and forth.
+
+        Once an end is within ``tolerance_m`` and clear of the margin no later seed can win (none
+        is closer by more than the tolerance, none is clearer), so the remaining seeds are skipped:
+        the same pose as trying them all.
         """
         dofs = self.arms.side_dofs[side]
         margin = self.settings.collision_margin_m
@@ -554,6 +558,8 @@ class HandIK:
             if best[1] <= self.settings.reseed_error_m and stage is not stages[0]:
                 break
             for seed in stage():
+                if not best[0] and best[1] <= tolerance:
+                    break  # final: see above
                 q = start.copy()
                 q[dofs] = seed
                 self.configuration.update(q)
