@@ -36,13 +36,13 @@ demo: $(STAMP) web
 # Either pytest run exits 5 when it collected no test: make fails then too.
 TEST_WORKERS ?= auto
 test: $(STAMP) web
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) -m "not timing"
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup -m "not timing"
 	$(BIN)/python -m pytest -q -m timing
 
 # The developer's quick loop: everything but the long sweeps (the `slow` marker) and the real-time
 # checks; make test and CI run those too.
 test-fast: $(STAMP) web
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) -m "not slow and not timing"
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup -m "not slow and not timing"
 
 ifdef NPM
 web: $(WEB_BUILT)

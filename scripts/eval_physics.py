@@ -78,7 +78,9 @@ def row(name: str, p: dict) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA, help="the shared clips' folder")
-    parser.add_argument("--clips", nargs="+", default=[*CLIPS, DEMO], help=f"clip names in --data, or {DEMO!r}")
+    parser.add_argument(
+        "--clips", nargs="+", default=[*CLIPS, DEMO], help=f"clip names in --data, or {DEMO!r}"
+    )
     parser.add_argument("--out", type=Path, help="keep the run folders here (default: a temporary folder)")
     args = parser.parse_args(argv)
     clips = [c for c in args.clips if c == DEMO or (args.data / c).is_file()]

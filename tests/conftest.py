@@ -48,3 +48,12 @@ def synthetic_clip(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201 - 
     from retarget.synthetic import render_synthetic_operator
 
     return render_synthetic_operator(tmp_path_factory.mktemp("synthetic_operator"))
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Every test that uses the synthetic clip runs on one test worker (``make test`` passes
+    ``--dist loadgroup`` to pytest-xdist), so that the clip and the runs made from it are rendered
+    once per session instead of once per worker."""
+    for item in items:
+        if "synthetic_clip" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("synthetic_clip"))

@@ -452,6 +452,7 @@ VIDEO_MOVED_LEVEL = 25.0  # mean |difference| [0-255] where the model's body cam
 VIDEO_STILL_LEVEL = 3.0  # median |difference| of the pixels the body covers in neither frame
 
 
+@pytest.mark.slow  # a whole demo with its video per model (10-13 s each)
 @pytest.mark.parametrize("name", MODELS)
 def test_the_demo_drives_a_mapped_model_and_its_video_shows_it(avatars, name, tmp_path, synthetic_clip):
     """``retarget demo --avatar MODEL.xml``: the hands within 4 cm (median) of the operator's, scaled

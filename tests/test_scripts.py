@@ -36,6 +36,7 @@ def test_shipped_gestures_are_what_make_gestures_writes(tmp_path):
         assert shipped.read_text() == path.read_text(), f"regenerate {shipped}"
 
 
+@pytest.mark.slow  # the benchmark's own timing loops (4-5 s)
 def test_bench_ik_prints_its_table():
     result = run_script("bench_ik.py")
     assert result.returncode == 0, result.stderr
@@ -43,6 +44,7 @@ def test_bench_ik_prints_its_table():
     assert "render 640x480, CPU settings (ours)" in result.stdout
 
 
+@pytest.mark.slow  # every shared recording encoded at several settings (6-10 s)
 def test_bench_bandwidth_prints_its_table(shared_data):
     result = run_script("bench_bandwidth.py", "--vreng-clips", "1", "--max-frames", "20")
     assert result.returncode == 0, result.stderr
@@ -118,3 +120,19 @@ def test_bench_pipeline_reports_the_physics_stage(shared_data):
     assert [row[1] for row in rows] == ["no_render", "640x480"]
     assert all(float(row[header.index("physics")]) > 0 for row in rows)  # physics median [ms]
     assert all("% of" in line for line in lines if line.startswith("SOUP.mp4"))  # share of MediaPipe's time
+
+
+def test_eval_physics_prints_a_row_per_clip_with_its_verdict(shared_data):
+    result = run_script(
+        "eval_physics.py", "--data", str(shared_data / "video"), "--clips", "SOUP.mp4", "nothing.mp4"
+    )
+    assert result.returncode == 0, result.stderr
+    assert "not found in" in result.stderr and "nothing.mp4" in result.stderr
+    rows = [line for line in result.stdout.splitlines() if line.startswith("| SOUP.mp4 |")]
+    assert len(rows) == 1
+    cells = [c.strip() for c in rows[0].strip("|").split("|")]
+    median, p95 = (float(v) for v in cells[1].removesuffix(" cm").split(" / "))
+    assert 0.0 <= median <= p95
+    simulated, reference = (float(v) for v in cells[7].removesuffix(" m/s^3").split(" / "))
+    assert simulated > 0.0 and reference > 0.0  # SOUP's hands move
+    assert cells[8] == "yes" or cells[8].startswith("no: ")

@@ -23,6 +23,7 @@ SHORT_SCRIPT = tuple(s for s in SCENE_SCRIPT if s[0] in ("rest", "wave", "head_t
 BY_NAME = {c.name: c for c in CONDITIONS}
 
 
+@pytest.mark.slow  # a rendered scene tracked end to end (5-9 s each)
 @pytest.mark.parametrize("name", ["wall_wood", "desk_wood", "light_warm"])
 def test_scene_meets_the_scorecard(tmp_path: Path, name: str) -> None:
     clip = render_scene(tmp_path, BY_NAME[name], seed=0, script=SHORT_SCRIPT)

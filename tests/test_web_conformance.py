@@ -317,7 +317,7 @@ def test_a_decoder_that_differs_by_one_integer_fails_the_comparison(golden_dir: 
     """The comparison can fail: one golden value off by one is reported."""
     broken = tmp_path / "golden"
     shutil.copytree(golden_dir, broken)
-    (broken / "js_report.json").unlink()
+    (broken / "js_report.json").unlink(missing_ok=True)  # written there when the test above ran first
     path = broken / "stream_greeting_linked_q8.json"
     golden = json.loads(path.read_text())
     golden["frames"][30]["fap"]["values"][-1] += 1

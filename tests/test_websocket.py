@@ -603,8 +603,11 @@ def test_wait_for_client_returns_when_one_connects_and_times_out_without() -> No
         thread.start()
         assert server.wait_for_client(WAIT_S) is True
         assert server.clients == 1
-        thread.join(WAIT_S)
-        assert joined.is_set()
+        deadline = time.monotonic() + WAIT_S
+        while thread.is_alive() and time.monotonic() < deadline:
+            server.pump()  # answers the client's close (unanswered, it waits its close timeout)
+            thread.join(0.01)
+        assert joined.is_set() and not thread.is_alive()
 
 
 def test_pump_counts_each_client_opened_once_with_those_wait_for_client_opened(
