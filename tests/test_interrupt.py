@@ -36,10 +36,13 @@ MIN_FRAMES = 100
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 REASONS = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
 CLIP_SIZE = (320, 180)  # head_nodding.mp4 at half size: a cheap run that still finds the head
-#: RSS a run may gain from frame 300 to frame 1,800 [kB]: 0.34 kB a frame (measured: 12-84 kB in
-#: all). Before the frame loop a run kept 2.3 kB a frame (observations, poses, timings: 3.4 MB here);
-#: keep_frames=True keeps 0.85 kB a frame (1.3 MB).
+#: RSS a run may gain from frame 300 to frame 1,800 [kB], in the median of its ten 150-frame windows
+#: (a leak grows in every window; a one-time step, such as the 512 kB a run once gained in one
+#: window after other tests in the same worker, in one): 0.34 kB a frame (measured alone: 0-44 kB
+#: in all, 0-12 kB a window). Before the frame loop a run kept 2.3 kB a frame (observations,
+#: poses, timings: 3.4 MB here, 345 kB a window); keep_frames=True keeps 0.85 kB a frame (1.3 MB).
 RUN_GROWTH_BOUND_KB = 512
+RUN_STEP_BOUND_KB = 2048  # and in all, steps included
 #: RSS a receiver may gain from frame 500 to frame 3,000 [kB] (measured: 0-16 kB); it kept 3.4 kB a
 #: frame until the end (8.4 MB here).
 RECEIVE_GROWTH_BOUND_KB = 512
@@ -238,7 +241,8 @@ def _rss_kb() -> int:
 
 def test_memory_stays_flat_on_a_long_live_source(tmp_path, small_clip):
     """1,800 frames from a synthetic live source (the clip's frames over and over, no end of its
-    own): RSS may grow by at most RUN_GROWTH_BOUND_KB from frame 300 to frame 1,800.
+    own): from frame 300 to frame 1,800 RSS may grow at the rate of at most RUN_GROWTH_BOUND_KB
+    (the median 150-frame window, times ten) and by RUN_STEP_BOUND_KB in all.
 
     The physics stage is off here: its metrics (retarget.physics.metrics) still keep lists per
     frame, about 0.9 kB a frame (measured; reported in the closing note).
@@ -270,15 +274,18 @@ def test_memory_stays_flat_on_a_long_live_source(tmp_path, small_clip):
     rss: dict[int, int] = {}
 
     def progress(done: int, total: int | None) -> None:
-        if done in (300, 1800):
+        if done >= 300 and done % 150 == 0:
             rss[done] = _rss_kb()
 
     config = RunConfig()
     config = dataclasses.replace(config, physics=dataclasses.replace(config.physics, enabled=False))
     result = run(Endless(1800), tmp_path / "run", config=config, render=False, progress=progress)
     assert result.frames == 1800 and result.poses is None
-    growth = rss[1800] - rss[300]
-    assert growth < RUN_GROWTH_BOUND_KB, f"RSS grew {growth} kB over 1,500 frames"
+    samples = [rss[k] for k in range(300, 1801, 150)]
+    windows = np.diff(samples)
+    figures = f"RSS grew {samples[-1] - samples[0]} kB over 1,500 frames, by window {windows.tolist()}"
+    assert len(windows) == 10 and 10 * np.median(windows) < RUN_GROWTH_BOUND_KB, figures
+    assert samples[-1] - samples[0] < RUN_STEP_BOUND_KB, figures
     assert read_bap(tmp_path / "run" / "animation.bap").n_frames == 1800
 
 
