@@ -163,8 +163,16 @@ def _arm_body_distance(ik: HandIK, data: mujoco.MjData, pairs: list[tuple[int, i
     )
 
 
+def _upper_arm_distance(ik: HandIK, data: mujoco.MjData) -> float:
+    """Smallest distance [m] between an upper arm and the body geoms IK keeps it out of (inf: none)."""
+    model, fromto = ik.arms.model, np.zeros(6)
+    pairs = [(model.geom(a).id, model.geom(b).id) for s in SIDES for a, b in ik.arms.upper_arm_pairs[s]]
+    return min((mujoco.mj_geomDistance(model, data, a, b, 0.5, fromto) for a, b in pairs), default=np.inf)
+
+
 def _fk_targets(ik: HandIK, rng: np.random.Generator, n: int) -> list[dict[str, np.ndarray]]:
-    """Hand positions of random in-limit arm poses 2 cm off the body, within the reach IK pursues."""
+    """Hand positions of random in-limit arm poses 2 cm off the body (the upper arms 1 cm), within
+    the reach IK pursues."""
     model = ik.arms.model
     data = mujoco.MjData(model)
     lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
@@ -174,7 +182,7 @@ def _fk_targets(ik: HandIK, rng: np.random.Generator, n: int) -> list[dict[str, 
     while len(out) < n:
         data.qpos[:] = rng.uniform(lo, hi)
         mujoco.mj_kinematics(model, data)
-        if _arm_body_distance(ik, data, pairs) < 0.02:
+        if _arm_body_distance(ik, data, pairs) < 0.02 or _upper_arm_distance(ik, data) < 0.01:
             continue
         targets = {s: data.site_xpos[sites[s]].copy() for s in SIDES}
         if all(
@@ -188,7 +196,7 @@ def _fk_targets(ik: HandIK, rng: np.random.Generator, n: int) -> list[dict[str, 
 def _check_reach_and_limits(avatar, n: int, seed: int | list[int]) -> None:
     ik = HandIK(avatar)
     lo, hi = ik.arms.model.jnt_range[:, 0], ik.arms.model.jnt_range[:, 1]
-    worst_error, worst_violation, closest = 0.0, 0.0, np.inf
+    worst_error, worst_violation, closest, upper = 0.0, 0.0, np.inf, np.inf
     pairs = _arm_body_pairs(ik)
     for targets in _fk_targets(ik, np.random.default_rng(seed), n):
         for _ in range(FRAMES_PER_TARGET):
@@ -196,17 +204,20 @@ def _check_reach_and_limits(avatar, n: int, seed: int | list[int]) -> None:
             q = ik.q
             worst_violation = max(worst_violation, float(np.max(lo - q)), float(np.max(q - hi)))
             closest = min(closest, _arm_body_distance(ik, ik.configuration.data, pairs))
+            upper = min(upper, _upper_arm_distance(ik, ik.configuration.data))
             error = max(float(np.linalg.norm(result.hands[s].position - targets[s])) for s in SIDES)
             if error < FK_TOLERANCE_M:
                 break
         worst_error = max(worst_error, error)
     figures = (
         f"{avatar.name}: {n} targets, worst error {worst_error * 1e3:.3f} mm, worst limit excess "
-        f"{worst_violation:.2e} rad, closest arm-body distance {closest * 1e3:.2f} mm"
+        f"{worst_violation:.2e} rad, closest arm-body distance {closest * 1e3:.2f} mm, upper arm "
+        f"{upper * 1e3:.2f} mm"
     )
     print(figures)  # the slow run's figures (pytest -s)
     assert worst_violation <= LIMIT_SLACK, f"joint limit exceeded: {figures}"
     assert closest >= 0.0, f"a forearm or hand entered the body: {figures}"
+    assert upper >= 0.0, f"an upper arm entered the body: {figures}"
     assert worst_error < FK_TOLERANCE_M, figures
 
 

@@ -44,9 +44,17 @@ def _arm_body_distance(ik: HandIK, data: mujoco.MjData) -> float:
     return min(mujoco.mj_geomDistance(model, data, a, b, 0.5, fromto) for a in arm for b in body)
 
 
+def _upper_arm_distance(ik: HandIK, data: mujoco.MjData) -> float:
+    """Smallest distance [m] between an upper arm and the body geoms IK keeps it out of."""
+    model, fromto = ik.arms.model, np.zeros(6)
+    pairs = [(model.geom(a).id, model.geom(b).id) for s in SIDES for a, b in ik.arms.upper_arm_pairs[s]]
+    assert pairs, "the shipped avatar's upper arms are kept out of the body"
+    return min(mujoco.mj_geomDistance(model, data, a, b, 0.5, fromto) for a, b in pairs)
+
+
 def _random_fk_targets(ik: HandIK, rng: np.random.Generator, n: int):
-    """Hand positions of random in-limit arm poses that keep 2 cm off the body and lie inside the
-    reach the solver pursues (it clamps the last 0.5 % of straight-arm reach)."""
+    """Hand positions of random in-limit arm poses that keep 2 cm off the body (the upper arms 1 cm)
+    and lie inside the reach the solver pursues (it clamps the last 0.5 % of straight-arm reach)."""
     model = ik.arms.model
     data = mujoco.MjData(model)
     lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
@@ -54,7 +62,7 @@ def _random_fk_targets(ik: HandIK, rng: np.random.Generator, n: int):
     while len(out) < n:
         data.qpos[:] = rng.uniform(lo, hi)
         mujoco.mj_kinematics(model, data)
-        if _arm_body_distance(ik, data) < 0.02:
+        if _arm_body_distance(ik, data) < 0.02 or _upper_arm_distance(ik, data) < 0.01:
             continue
         targets = {s: data.site_xpos[model.site(HAND_POINT_SITES[s]).id].copy() for s in SIDES}
         if all(
@@ -81,7 +89,7 @@ def _check_random_targets(ik: HandIK, n: int, seed: int | list[int]) -> None:
     rng = np.random.default_rng(seed)
     lo, hi = ik.arms.model.jnt_range[:, 0], ik.arms.model.jnt_range[:, 1]
     worst_violation = 0.0
-    worst_distance = np.inf
+    worst_distance = worst_upper = np.inf
     statuses = set()
     for k in range(n):
         if k % 3 == 0:  # anywhere around the body, often out of reach or inside the torso
@@ -93,10 +101,12 @@ def _check_random_targets(ik: HandIK, n: int, seed: int | list[int]) -> None:
         q = ik.q
         worst_violation = max(worst_violation, float(np.max(lo - q)), float(np.max(q - hi)))
         worst_distance = min(worst_distance, _arm_body_distance(ik, ik.configuration.data))
+        worst_upper = min(worst_upper, _upper_arm_distance(ik, ik.configuration.data))
         full = result.qpos
         assert np.array_equal(full[ik.arms.full_qpos_index], q)
     assert worst_violation <= LIMIT_SLACK, f"joint limit exceeded by {worst_violation:.3e} rad"
     assert worst_distance >= 0.0, f"a hand or forearm entered the body by {-worst_distance * 1e3:.1f} mm"
+    assert worst_upper >= 0.0, f"an upper arm entered the body by {-worst_upper * 1e3:.1f} mm"
     assert HandStatus.CLAMPED in statuses and HandStatus.CONVERGED in statuses
 
 
@@ -111,6 +121,23 @@ def test_targets_from_forward_kinematics_are_reached(ik):
                 break
         worst = max(worst, error)
     assert worst < FK_TOLERANCE_M, f"worst remaining error {worst * 1e3:.2f} mm"
+
+
+def test_an_arm_reaching_across_the_body_stops_its_upper_arm_at_the_chest(avatar):
+    """SOUP's case: the left hand's target beside the right shoulder, in front of the chest. Without
+    the upper-arm limit the upper arm goes into the chest (the physics then stops it there, far from
+    the reference); with it, it stays out and the hand still gets close."""
+    results = {}
+    for margin in (None, IKSettings().upper_arm_margin_m):
+        ik = HandIK(avatar, settings=dataclasses.replace(IKSettings(), upper_arm_margin_m=margin))
+        target = ik.shoulder_position("right") + np.array([0.0, -0.16, -0.05])
+        for _ in range(40):
+            result = ik.solve({"left": target})
+        results[margin] = (_upper_arm_distance(ik, ik.configuration.data), result.hands["left"].error_m)
+    (free_depth, _), (kept, error) = results[None], results[IKSettings().upper_arm_margin_m]
+    assert free_depth < -0.01, f"the target should pull a free upper arm into the chest ({free_depth:.4f} m)"
+    assert kept >= 0.0, f"the upper arm entered the chest by {-kept * 1e3:.1f} mm"
+    assert error < 0.10
 
 
 def test_unreachable_target_ends_at_the_closest_reachable_point_with_the_arm_extended(ik, avatar):

@@ -471,7 +471,8 @@ def test_summary_has_the_physics_block(soup_runs):
         assert key in block
     assert block["penetration_mm"]["max"] <= PENETRATION_TOLERANCE_M * 1e3
     assert block["force_saturation"]["max_force_over_limit"] <= 1.0 + 1e-9
-    assert block["penetration_mm"]["reference_frames_interpenetrating"] > 0  # SOUP's arm crosses the chest
+    # the IK keeps the upper arms out of the chest too (before, SOUP's crossed it on 15 frames, 37 mm deep)
+    assert block["penetration_mm"]["reference_frames_interpenetrating"] == 0
     off = json.loads((soup_runs["kinematic"].out_dir / "summary.json").read_text())
     assert off["physics"] == {"enabled": False} and "physics" not in off["stages"]
 

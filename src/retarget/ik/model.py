@@ -40,6 +40,9 @@ class ArmModel:
         hand_site: per side, the site IK drives.
         arm_geoms: per side, the geoms kept out of the body.
         body_geoms: the geoms the arms must stay out of.
+        upper_arm_pairs: per side, (upper-arm geom, body geom) name pairs also kept apart: the
+            geoms between shoulder and elbow against the body geoms they clear at the rest pose
+            (an upper arm starts at the shoulder, so the pairs it touches there are left out).
     """
 
     model: mujoco.MjModel
@@ -52,6 +55,7 @@ class ArmModel:
     hand_site: dict[str, str]
     arm_geoms: dict[str, tuple[str, ...]]
     body_geoms: tuple[str, ...]
+    upper_arm_pairs: dict[str, tuple[tuple[str, str], ...]]
 
     def to_full(self, q_ik: npt.ArrayLike, q_full: npt.ArrayLike) -> npt.NDArray[np.float64]:
         """A copy of ``q_full`` with the arm joints set from ``q_ik``."""
@@ -116,6 +120,7 @@ def build_arm_model(avatar: Avatar) -> ArmModel:
     if missing:
         raise IKError(f"the avatar lacks arm joints IK needs: {missing} ({avatar.model_file})")
     arm_geoms, body = collision_geoms(avatar)
+    upper_pairs = _clear_at_rest(avatar, _upper_arm_geoms(avatar, arm_geoms), body)
     for joint in list(spec.joints):
         if joint.name not in keep:
             spec.delete(joint)
@@ -147,6 +152,7 @@ def build_arm_model(avatar: Avatar) -> ArmModel:
         if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name) < 0:
             raise IKError(f"the avatar has no geom {name!r} that collision avoidance needs")
     return ArmModel(
+        upper_arm_pairs=upper_pairs,
         model=model,
         joint_names=names,
         full_qpos_index=full_index,
@@ -158,6 +164,73 @@ def build_arm_model(avatar: Avatar) -> ArmModel:
         arm_geoms=arm_geoms,
         body_geoms=body,
     )
+
+
+def _upper_arm_geoms(avatar: Avatar, arm_geoms: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
+    """Per side the named geoms from the shoulder body down to the elbow body (none without an elbow)."""
+    model = avatar.model
+    out: dict[str, tuple[str, ...]] = {}
+    for side in SIDES:
+        arm = avatar.map.arm(side)
+        if arm.elbow is None:
+            out[side] = ()
+            continue
+        bodies = set(subtree_bodies(model, avatar.body_id(arm.shoulder))) - set(
+            subtree_bodies(model, avatar.body_id(arm.elbow))
+        )
+        names = (model.geom(g).name for g in body_geoms(model, sorted(bodies)))
+        out[side] = tuple(n for n in names if n and n not in arm_geoms[side])
+    return out
+
+
+UPPER_ARM_REST_CLEARANCE_M = 0.005
+"""An upper-arm geom is kept out of a body geom it clears by more than this at the rest pose [m]..."""
+
+UPPER_ARM_FREE_M = 0.03
+"""... and that it gets farther from than this in some arm pose: a pair that stays close in every
+pose is the shoulder joint itself (the dm_control humanoid's upper arm is within 6.6 mm of its
+torso wherever the arm points) [m]."""
+
+_UPPER_ARM_POSES = 64
+"""Random in-limit arm poses (seeded) that test how far an upper arm gets from a body geom."""
+
+
+def _clear_at_rest(
+    avatar: Avatar, upper_arms: dict[str, tuple[str, ...]], body: tuple[str, ...]
+) -> dict[str, tuple[tuple[str, str], ...]]:
+    """The (upper-arm geom, body geom) pairs IK keeps apart, per side.
+
+    Those apart by more than :data:`UPPER_ARM_REST_CLEARANCE_M` at the rest pose that the arm can
+    take farther apart than :data:`UPPER_ARM_FREE_M`.
+    """
+    model = avatar.model
+    fromto = np.zeros(6)
+    ids = {
+        side: [(model.geom(a).id, model.geom(b).id) for a in upper_arms[side] for b in body] for side in SIDES
+    }
+
+    def distances(data: mujoco.MjData, side: str) -> npt.NDArray[np.float64]:
+        return np.array([mujoco.mj_geomDistance(model, data, a, b, 1.0, fromto) for a, b in ids[side]])
+
+    rest = avatar.rest_qpos
+    out: dict[str, tuple[tuple[str, str], ...]] = {}
+    rng = np.random.default_rng(0)
+    for side in SIDES:
+        if not ids[side]:
+            out[side] = ()
+            continue
+        at_rest = distances(avatar.new_data(rest), side)
+        joints = [avatar.joint(n) for n in avatar.map.arm(side).joints]
+        lo, hi = np.array([j.range[0] for j in joints]), np.array([j.range[1] for j in joints])
+        farthest = np.zeros(len(ids[side]))
+        for _ in range(_UPPER_ARM_POSES):
+            q = rest.copy()
+            q[[j.qpos_index for j in joints]] = rng.uniform(lo, hi)
+            np.maximum(farthest, distances(avatar.new_data(q), side), out=farthest)
+        keep = (at_rest > UPPER_ARM_REST_CLEARANCE_M) & (farthest > UPPER_ARM_FREE_M)
+        kept = (pair for pair, k in zip(ids[side], keep, strict=True) if k)
+        out[side] = tuple((model.geom(a).name, model.geom(b).name) for a, b in kept)
+    return out
 
 
 def _weld_at(spec: mujoco.MjSpec, avatar: Avatar) -> None:

@@ -19,6 +19,7 @@ import mink
 import mujoco
 import numpy as np
 import numpy.typing as npt
+from mink.limits.collision_avoidance_limit import compute_contact_normal_jacobian
 
 from retarget.avatar import Avatar
 from retarget.avatar.kinematics import arm_reach
@@ -87,6 +88,8 @@ class IKSettings:
         posture_cost: weight of the posture regulariser (relative to 1 for hand position).
         damping: Levenberg-Marquardt damping of the QP.
         collision_margin_m: distance kept between forearms/hands and the body [m].
+        upper_arm_margin_m: distance kept between an upper arm and the body geoms it clears at
+            rest (the chest: an arm across the body stops at it) [m]; ``None``: not kept.
         collision_detection_m: distance at which collision avoidance starts acting [m].
         reach_margin: targets are clamped to this fraction of the straight-arm reach.
         reseed_error_m: a reachable target further off than this counts as stuck [m].
@@ -104,6 +107,7 @@ class IKSettings:
     posture_cost: float = 1e-3
     damping: float = 1e-4
     collision_margin_m: float = 0.01
+    upper_arm_margin_m: float | None = 0.003
     collision_detection_m: float = 0.06
     reach_margin: float = 0.995
     reseed_error_m: float = 0.01
@@ -122,6 +126,8 @@ class IKSettings:
             "damping": self.damping >= 0,
             "collision_margin_m": self.collision_margin_m >= 0,
             "collision_detection_m": self.collision_detection_m > self.collision_margin_m,
+            "upper_arm_margin_m": self.upper_arm_margin_m is None
+            or 0 <= self.upper_arm_margin_m < self.collision_detection_m,
             "reach_margin": 0.5 < self.reach_margin <= 1.0,
             "reseed_error_m": self.reseed_error_m > self.tolerance_m,
             "reseed_after_frames": self.reseed_after_frames >= 0,
@@ -152,6 +158,36 @@ class _SideState:
     seeds: list[npt.NDArray[np.float64]] = field(default_factory=list)
 
 
+class _PairClearanceLimit(mink.Limit):
+    """Keeps listed geom pairs at least ``margin_m`` apart, as mink's collision limit does.
+
+    mink's :class:`~mink.CollisionAvoidanceLimit` leaves out the pairs of a body and its parent
+    weld: in the IK model the clavicle is welded to the torso, so it would never keep an upper arm
+    out of the chest. The pairs here are explicit (``(geom id, geom id)``).
+    """
+
+    def __init__(
+        self, pairs: list[tuple[int, int]], *, gain: float, margin_m: float, detection_m: float
+    ) -> None:
+        self.pairs, self.gain, self.margin_m, self.detection_m = pairs, gain, margin_m, detection_m
+        self._fromto, self._normal = np.zeros(6), np.zeros(3)
+
+    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> mink.Constraint:
+        model, data = configuration.model, configuration.data
+        jac1, jac2 = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+        rows, bounds = [], []
+        for a, b in self.pairs:
+            dist = mujoco.mj_geomDistance(model, data, a, b, self.detection_m, self._fromto)
+            if dist >= self.detection_m:
+                continue
+            row = compute_contact_normal_jacobian(model, data, a, b, self._fromto, self._normal, jac1, jac2)
+            rows.append((-1.0 if dist >= 0 else 1.0) * row)
+            bounds.append(self.gain * (dist - self.margin_m) / dt if dist > self.margin_m else 0.0)
+        if not rows:
+            return mink.Constraint()
+        return mink.Constraint(G=np.array(rows), h=np.array(bounds))
+
+
 def _position_task(frame_name: str, frame_type: str) -> mink.FrameTask:
     """A mink task on a frame's position only (its orientation free)."""
     return mink.FrameTask(
@@ -177,11 +213,16 @@ class HandIK:
         self.hand_tasks = {side: _position_task(self.arms.hand_site[side], "site") for side in SIDES}
         self.posture_task = mink.PostureTask(model=model, cost=self.settings.posture_cost)
         self.posture_task.set_target(self._posture_q)
+        kept = self.settings.upper_arm_margin_m is not None
+        self._upper_pairs = {
+            side: [(model.geom(a).id, model.geom(b).id) for a, b in self.arms.upper_arm_pairs[side] if kept]
+            for side in SIDES
+        }
         self.limits = self._make_limits(model)
-        configuration_limit, velocity_limit, collision_limit = self.limits
+        configuration_limit, _velocity_limit, *collision_limits = self.limits
         self._limit_sets = (
             self.limits,
-            [configuration_limit, collision_limit],
+            [configuration_limit, *collision_limits],
             [configuration_limit],
         )
         self.relaxed_steps = 0  # QP steps that needed a limit dropped (infeasible otherwise)
@@ -234,7 +275,7 @@ class HandIK:
         s = self.settings
         arm_geoms = [g for side in SIDES for g in self.arms.arm_geoms[side]]
         body_geoms = list(self.arms.body_geoms)
-        return [
+        limits: list[mink.Limit] = [
             mink.ConfigurationLimit(model=model, gain=0.95, min_distance_from_limits=0.0),
             mink.VelocityLimit(
                 model=model,
@@ -248,6 +289,14 @@ class HandIK:
                 collision_detection_distance=s.collision_detection_m,
             ),
         ]
+        upper = [pair for side in SIDES for pair in self._upper_pairs[side]]
+        if upper and s.upper_arm_margin_m is not None:  # (no pairs when it is None)
+            limits.append(
+                _PairClearanceLimit(
+                    upper, gain=0.85, margin_m=s.upper_arm_margin_m, detection_m=s.collision_detection_m
+                )
+            )
+        return limits
 
     def _arm_reach(self) -> dict[str, float]:
         """The largest shoulder-to-hand distance per arm [m] (the straight arm, for most models)."""
@@ -417,6 +466,16 @@ class HandIK:
         pairs = self._clearance_pairs if side is None else self._side_pairs[side]
         return min(mujoco.mj_geomDistance(model, data, a, b, 1.0, self._fromto) for a, b in pairs)
 
+    def _upper_arm_clearance(self, side: str, within_m: float = 1.0) -> float:
+        """Smallest distance [m] between this arm's upper arm and the body geoms it is kept out of.
+
+        ``within_m`` where they are farther apart; inf without such geoms.
+        """
+        model, data, fromto = self.arms.model, self.configuration.data, self._fromto
+        pairs = self._upper_pairs[side]
+        found = (mujoco.mj_geomDistance(model, data, a, b, within_m, fromto) for a, b in pairs)
+        return min(found, default=np.inf)
+
     def hand_position(self, side: str) -> npt.NDArray[np.float64]:
         """Current world position [m] of a hand site."""
         return self.configuration.data.site_xpos[self._site_ids[side]].copy()
@@ -449,17 +508,20 @@ class HandIK:
         return done
 
     def _penetrating_sides(self) -> set[str]:
-        """The arms with a forearm/hand geom overlapping the body now.
+        """The arms with a forearm/hand geom, or an upper arm, overlapping the body now.
 
-        MuJoCo's collision filter pairs exactly the arm and body geoms (their contype/conaffinity
-        in the MJCF), so every contact has one arm geom.
+        MuJoCo's collision filter pairs exactly the forearm/hand and body geoms (their
+        contype/conaffinity in the MJCF), so every contact has one arm geom. The upper arms' pairs
+        are measured one by one: MuJoCo would drop them as parent-child (the clavicle is welded
+        to the torso in the IK model).
         """
         data = self.configuration.data
         mujoco.mj_collision(self.arms.model, data)
+        sides = {side for side in SIDES if self._upper_arm_clearance(side, within_m=0.0) < 0.0}
         if not data.ncon:  # the usual case: no contact, no arrays built
-            return set()
+            return sides
         geoms = np.concatenate([data.contact.geom1[: data.ncon], data.contact.geom2[: data.ncon]])
-        return {self._geom_side[g] for g in geoms.tolist() if g in self._geom_side}
+        return sides | {self._geom_side[g] for g in geoms.tolist() if g in self._geom_side}
 
     def _step(self, velocity: npt.NDArray[np.float64]) -> None:
         """Integrate one QP step; halve an arm's part of it until none of its geoms ends inside the body.
@@ -563,11 +625,11 @@ class HandIK:
                 q = start.copy()
                 q[dofs] = seed
                 self.configuration.update(q)
-                if self.body_clearance(side) < margin:
+                if self.body_clearance(side) < margin or self._upper_arm_clearance(side) < 0.0:
                     continue  # collision avoidance cannot pull an arm back out of the body
                 iterations += self._iterate(tasks, self.settings.reseed_iterations)
                 clearance = self.body_clearance(side)
-                if clearance < 0.0:
+                if clearance < 0.0 or self._upper_arm_clearance(side) < 0.0:
                     continue
                 candidate = (clearance < margin, self._error(side, target))
                 closer = candidate[1] < best[1] - tolerance
