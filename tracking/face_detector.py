@@ -54,8 +54,9 @@ class FaceConfig:
             frame's shorter side [-].
         coarse_face_frac: smallest face sought by the other, cheaper whole-frame searches [-].
         max_face_frac: largest face sought, as a fraction of the frame's shorter side [-].
-        profile: the searches may also run the profile cascade (both directions) when no frontal
-            face is found (every third search, and on confirmations after a miss).
+        profile: the detector may also run the profile cascade (both directions) when no frontal
+            face is found: on confirmations after a miss and on the whole-frame search after
+            ``confirm_misses`` misses (the scheduled searches are frontal only).
         min_weight: frontal detections whose cascade level weight is below this are dropped [-].
         search_every: while no head is tracked, the whole frame is searched every this many
             frames [-].

@@ -3,7 +3,7 @@
 The adaptive skin mode (:data:`tracking.skin.SKIN_MODES`) finds the person by their face:
 
 - **search**: while no head is tracked, the whole frame is searched every ``search_every`` frames
-  (every third search a fine one, for small faces and turned heads), and after a loss the skin
+  (every third search a fine one, for small faces), and after a loss the skin
   blobs of the learned colour that have the lost face's size every frame; a face found must be
   found again in the next frames before tracking starts;
 - **confirm**: while a head is tracked, every ``confirm_every`` frames the detector looks around the
@@ -56,8 +56,8 @@ MAX_PROPOSALS = 3
 
 FINE_EVERY = 3
 """Every this many whole-frame searches (the first included) is a fine one, down to
-``min_face_frac``, with the profile cascade; the others are coarse, down to ``coarse_face_frac``,
-frontal only (a fine search costs about 4 times as much) [-]."""
+``min_face_frac``; the others are coarse, down to ``coarse_face_frac`` (a fine search costs about 4
+times as much). Both are frontal only: the profile cascade runs on confirmations after a miss [-]."""
 
 BORDER_CUT = 0.15
 """A face with more than this fraction of its box outside the frame is partly out of view [-]."""
