@@ -140,11 +140,13 @@ class _Child:
         """Send ``signum``; returns the exit code and stdout."""
         self.process.send_signal(signum)
         try:
-            stdout, _ = self.process.communicate(timeout=120)
+            # not communicate(): it would read and close stderr under the reading thread
+            self.process.wait(timeout=120)
         finally:
             self.process.kill()
         self._thread.join(10)
-        return self.process.returncode, stdout
+        assert self.process.stdout is not None
+        return self.process.returncode, self.process.stdout.read()
 
 
 def _decoded_frames(path: Path) -> int:
