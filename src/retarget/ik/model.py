@@ -7,7 +7,9 @@ torso stay at their reference pose in this model, so collision avoidance sees th
 
 Collision classes are set here from the map, whatever the MJCF had: the arms' collision geoms
 collide with the body's collision geoms and with nothing else (``contype``/``conaffinity`` 2/1
-against 1/2), so MuJoCo's collision pass finds exactly the pairs IK keeps apart.
+against 1/2), and each upper-arm pair IK keeps apart is an explicit contact pair (its clavicle is
+welded to the torso here, so MuJoCo's filter would drop it as parent-child), so MuJoCo's collision
+pass finds exactly the pairs IK keeps apart.
 """
 
 from __future__ import annotations
@@ -42,7 +44,8 @@ class ArmModel:
         body_geoms: the geoms the arms must stay out of.
         upper_arm_pairs: per side, (upper-arm geom, body geom) name pairs also kept apart: the
             geoms between shoulder and elbow against the body geoms they clear at the rest pose
-            (an upper arm starts at the shoulder, so the pairs it touches there are left out).
+            and leave in some arm pose (an upper arm starts at the shoulder: the pairs that touch
+            or stay close there are the joint itself, and are left out).
     """
 
     model: mujoco.MjModel
@@ -120,20 +123,22 @@ def build_arm_model(avatar: Avatar) -> ArmModel:
     if missing:
         raise IKError(f"the avatar lacks arm joints IK needs: {missing} ({avatar.model_file})")
     arm_geoms, body = collision_geoms(avatar)
-    upper_pairs = _clear_at_rest(avatar, _upper_arm_geoms(avatar, arm_geoms), body)
+    upper_pairs = _upper_arm_pairs(avatar, _upper_arm_geoms(avatar, arm_geoms), body)
     for joint in list(spec.joints):
         if joint.name not in keep:
             spec.delete(joint)
     # What the model drives or measures refers to the joints removed: kinematics needs none of it.
     for element in (*spec.keys, *spec.actuators, *spec.sensors, *spec.equalities, *spec.tendons):
         spec.delete(element)
-    # Welded joints stay at the reference pose (rest), not at the model's qpos0.
-    _weld_at(spec, avatar)
+    # The welded joints that carry an arm must be at rest in qpos0, where the IK model welds them.
+    _check_welds_at_rest(avatar)
     colliding = {name: (2, 1) for names in arm_geoms.values() for name in names}
     colliding.update({name: (1, 2) for name in body})
     for geom in spec.geoms:
         contype, conaffinity = colliding.get(geom.name, (0, 0))
         geom.contype, geom.conaffinity = contype, conaffinity
+    for a, b in (pair for pairs in upper_pairs.values() for pair in pairs):
+        spec.add_pair(geomname1=a, geomname2=b)
     try:
         model = spec.compile()
     except ValueError as err:
@@ -195,7 +200,7 @@ _UPPER_ARM_POSES = 64
 """Random in-limit arm poses (seeded) that test how far an upper arm gets from a body geom."""
 
 
-def _clear_at_rest(
+def _upper_arm_pairs(
     avatar: Avatar, upper_arms: dict[str, tuple[str, ...]], body: tuple[str, ...]
 ) -> dict[str, tuple[tuple[str, str], ...]]:
     """The (upper-arm geom, body geom) pairs IK keeps apart, per side.
@@ -233,7 +238,7 @@ def _clear_at_rest(
     return out
 
 
-def _weld_at(spec: mujoco.MjSpec, avatar: Avatar) -> None:
+def _check_welds_at_rest(avatar: Avatar) -> None:
     """Check that the welded joints carrying the arms are at their rest pose in the IK model.
 
     The IK model welds every other joint at ``qpos0``. The shipped avatar's rest is its ``qpos0``;

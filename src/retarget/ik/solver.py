@@ -2,10 +2,13 @@
 
 Per frame and hand: the target is clamped to the arm's reach, mink solves a QP with a
 position-only :class:`mink.FrameTask` per hand, a :class:`mink.PostureTask` regulariser, joint
-limits, collision avoidance between the forearms/hands and the body, and a velocity limit. A
-reachable target that stays more than ``reseed_error_m`` off for more than ``reseed_after_frames``
-frames (a warm-start local minimum, e.g. a hand caught on the wrong side of the chest) re-seeds that
-arm from a few canonical poses and keeps the best.
+limits, collision avoidance between the forearms/hands and the body and between the upper arms and
+the body, and a velocity limit; a step that would still put an arm inside the body is shortened
+for that arm. A reachable target that stays more than ``reseed_error_m`` off for more than
+``reseed_after_frames`` frames (a warm-start local minimum, e.g. a hand caught on the wrong side of
+the chest), or more than twice the tolerance off for ``refine_after_frames``, re-seeds that arm
+(closed-form poses on the target, the map's seed poses, seeded random ones, and for an arm without
+the closed form swivel poses) and keeps the best.
 """
 
 from __future__ import annotations
@@ -162,19 +165,27 @@ class _PairClearanceLimit(mink.Limit):
     """Keeps listed geom pairs at least ``margin_m`` apart, as mink's collision limit does.
 
     mink's :class:`~mink.CollisionAvoidanceLimit` leaves out the pairs of a body and its parent
-    weld: in the IK model the clavicle is welded to the torso, so it would never keep an upper arm
-    out of the chest. The pairs here are explicit (``(geom id, geom id)``).
+    weld, and those whose contype/conaffinity do not match: in the IK model the clavicle is welded
+    to the torso (and the upper arm's geom collides through an explicit pair only), so it would
+    never keep an upper arm out of the chest. The pairs here are explicit (``(geom id, geom id)``).
     """
 
     def __init__(
-        self, pairs: list[tuple[int, int]], *, gain: float, margin_m: float, detection_m: float
+        self,
+        model: mujoco.MjModel,
+        pairs: list[tuple[int, int]],
+        *,
+        gain: float,
+        margin_m: float,
+        detection_m: float,
     ) -> None:
         self.pairs, self.gain, self.margin_m, self.detection_m = pairs, gain, margin_m, detection_m
         self._fromto, self._normal = np.zeros(6), np.zeros(3)
+        self._jac1, self._jac2 = np.zeros((3, model.nv)), np.zeros((3, model.nv))
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> mink.Constraint:
         model, data = configuration.model, configuration.data
-        jac1, jac2 = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+        jac1, jac2 = self._jac1, self._jac2
         rows, bounds = [], []
         for a, b in self.pairs:
             dist = mujoco.mj_geomDistance(model, data, a, b, self.detection_m, self._fromto)
@@ -213,11 +224,13 @@ class HandIK:
         self.hand_tasks = {side: _position_task(self.arms.hand_site[side], "site") for side in SIDES}
         self.posture_task = mink.PostureTask(model=model, cost=self.settings.posture_cost)
         self.posture_task.set_target(self._posture_q)
-        kept = self.settings.upper_arm_margin_m is not None
-        self._upper_pairs = {
-            side: [(model.geom(a).id, model.geom(b).id) for a, b in self.arms.upper_arm_pairs[side] if kept]
-            for side in SIDES
-        }
+        # the upper-arm pairs IK keeps apart (none when upper_arm_margin_m is None)
+        self._upper_pairs: dict[str, list[tuple[int, int]]] = dict.fromkeys(SIDES, [])
+        if self.settings.upper_arm_margin_m is not None:
+            self._upper_pairs = {
+                side: [(model.geom(a).id, model.geom(b).id) for a, b in self.arms.upper_arm_pairs[side]]
+                for side in SIDES
+            }
         self.limits = self._make_limits(model)
         configuration_limit, _velocity_limit, *collision_limits = self.limits
         self._limit_sets = (
@@ -246,6 +259,7 @@ class HandIK:
         }
         self._clearance_pairs = [pair for side in SIDES for pair in self._side_pairs[side]]
         self._geom_side = {model.geom(g).id: side for side in SIDES for g in self.arms.arm_geoms[side]}
+        self._geom_side.update({a: side for side in SIDES for a, _ in self._upper_pairs[side]})
         self.reach_m = self._arm_reach()
         self._closed_form = {side: self._has_hanim_shoulder(side) for side in SIDES}
         self._lengths = self._segment_lengths()
@@ -290,10 +304,15 @@ class HandIK:
             ),
         ]
         upper = [pair for side in SIDES for pair in self._upper_pairs[side]]
-        if upper and s.upper_arm_margin_m is not None:  # (no pairs when it is None)
+        if upper:
+            assert s.upper_arm_margin_m is not None  # pairs are kept only then
             limits.append(
                 _PairClearanceLimit(
-                    upper, gain=0.85, margin_m=s.upper_arm_margin_m, detection_m=s.collision_detection_m
+                    model,
+                    upper,
+                    gain=0.85,
+                    margin_m=s.upper_arm_margin_m,
+                    detection_m=s.collision_detection_m,
                 )
             )
         return limits
@@ -462,19 +481,16 @@ class HandIK:
         Args:
             side: that arm's geoms only; ``None``: both arms'.
         """
-        model, data = self.arms.model, self.configuration.data
-        pairs = self._clearance_pairs if side is None else self._side_pairs[side]
-        return min(mujoco.mj_geomDistance(model, data, a, b, 1.0, self._fromto) for a, b in pairs)
+        return self._min_distance(self._clearance_pairs if side is None else self._side_pairs[side])
 
-    def _upper_arm_clearance(self, side: str, within_m: float = 1.0) -> float:
-        """Smallest distance [m] between this arm's upper arm and the body geoms it is kept out of.
+    def _upper_arm_clearance(self, side: str) -> float:
+        """Smallest distance [m] between this arm's upper arm and the body geoms it is kept out of."""
+        return self._min_distance(self._upper_pairs[side])
 
-        ``within_m`` where they are farther apart; inf without such geoms.
-        """
+    def _min_distance(self, pairs: list[tuple[int, int]]) -> float:
+        """Smallest signed distance [m] of the geom pairs now, up to 1 m (inf without pairs)."""
         model, data, fromto = self.arms.model, self.configuration.data, self._fromto
-        pairs = self._upper_pairs[side]
-        found = (mujoco.mj_geomDistance(model, data, a, b, within_m, fromto) for a, b in pairs)
-        return min(found, default=np.inf)
+        return min((mujoco.mj_geomDistance(model, data, a, b, 1.0, fromto) for a, b in pairs), default=np.inf)
 
     def hand_position(self, side: str) -> npt.NDArray[np.float64]:
         """Current world position [m] of a hand site."""
@@ -510,18 +526,16 @@ class HandIK:
     def _penetrating_sides(self) -> set[str]:
         """The arms with a forearm/hand geom, or an upper arm, overlapping the body now.
 
-        MuJoCo's collision filter pairs exactly the forearm/hand and body geoms (their
-        contype/conaffinity in the MJCF), so every contact has one arm geom. The upper arms' pairs
-        are measured one by one: MuJoCo would drop them as parent-child (the clavicle is welded
-        to the torso in the IK model).
+        MuJoCo's collision pass finds exactly the arm-body pairs (the contype/conaffinity and the
+        explicit upper-arm pairs of :func:`~retarget.ik.model.build_arm_model`), so every contact
+        has one arm geom; an upper arm's counts only when IK keeps it out (``upper_arm_margin_m``).
         """
         data = self.configuration.data
         mujoco.mj_collision(self.arms.model, data)
-        sides = {side for side in SIDES if self._upper_arm_clearance(side, within_m=0.0) < 0.0}
         if not data.ncon:  # the usual case: no contact, no arrays built
-            return sides
+            return set()
         geoms = np.concatenate([data.contact.geom1[: data.ncon], data.contact.geom2[: data.ncon]])
-        return sides | {self._geom_side[g] for g in geoms.tolist() if g in self._geom_side}
+        return {self._geom_side[g] for g in geoms.tolist() if g in self._geom_side}
 
     def _step(self, velocity: npt.NDArray[np.float64]) -> None:
         """Integrate one QP step; halve an arm's part of it until none of its geoms ends inside the body.
@@ -688,17 +702,12 @@ class HandIK:
                 or state.lingering_frames > self.settings.refine_after_frames
             ):
                 state.lingering_frames = 0
-                before = self._error(side, target)
                 iterations += self._reseed(side, target, tasks)
                 state.stuck_frames = 0
-                if self._error(side, target) < before - 1e-6:
+                after = self._error(side, target)
+                if after < error - 1e-6:
                     reseeded.add(side)
-                    logger.debug(
-                        "re-seeded the %s arm: %.3f -> %.3f m",
-                        side,
-                        before,
-                        self._error(side, target),
-                    )
+                    logger.debug("re-seeded the %s arm: %.3f -> %.3f m", side, error, after)
         hands = {}
         for side in SIDES:
             position = self.hand_position(side)
