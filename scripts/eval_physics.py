@@ -24,6 +24,7 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from retarget.config import RunConfig  # noqa: E402
+from retarget.physics import PENETRATION_TOLERANCE_M  # noqa: E402
 from retarget.run import run  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -47,10 +48,9 @@ def physics_block(source: Path, out: Path, config: RunConfig) -> dict:
 
 
 def demo_block(out: Path) -> dict:
-    from retarget.synthetic import render_synthetic_operator, synthetic_camera_config
+    from retarget.demo import run_demo
 
-    clip = render_synthetic_operator(out / "input")
-    return physics_block(clip.video, out / "run", RunConfig(camera=synthetic_camera_config()))
+    return run_demo(out, render=False).result.summary["physics"]
 
 
 def row(name: str, p: dict) -> str:
@@ -58,7 +58,7 @@ def row(name: str, p: dict) -> str:
     sim, ref = jerk["simulated"]["rms"], jerk["reference"]["rms"]
     checks = {
         "error": err["median"] <= 2.0 and err["p95"] <= 5.0,
-        "penetration": pen["max"] <= 5.0,
+        "penetration": pen["max"] <= PENETRATION_TOLERANCE_M * 1e3,
         "jerk": sim < ref,
         "force": sat["max_force_over_limit"] <= 1.0,
     }

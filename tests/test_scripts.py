@@ -135,4 +135,33 @@ def test_eval_physics_prints_a_row_per_clip_with_its_verdict(shared_data):
     assert 0.0 <= median <= p95
     simulated, reference = (float(v) for v in cells[7].removesuffix(" m/s^3").split(" / "))
     assert simulated > 0.0 and reference > 0.0  # SOUP's hands move
-    assert cells[8] == "yes" or cells[8].startswith("no: ")
+    assert cells[8] == "yes"  # SOUP meets every criterion (README, Physics)
+
+
+def test_eval_physics_names_each_criterion_a_clip_misses():
+    eval_physics = _load_script("eval_physics.py")
+
+    def block(**changes: float) -> dict:
+        values = {"median": 0.2, "p95": 3.0, "pen": 0.0, "sim": 100.0, "ref": 200.0, "force": 0.7} | changes
+        return {
+            "hand_error_cm": {"median": values["median"], "p95": values["p95"]},
+            "joint_tracking_rms_deg": 1.0,
+            "penetration_mm": {
+                "max": values["pen"],
+                "reference_frames_interpenetrating": 0,
+                "reference_frames_over_tolerance": 0,
+                "reference_max": 0.0,
+            },
+            "force_saturation": {"fraction": 0.0, "max_force_over_limit": values["force"]},
+            "hand_jerk_m_s3": {"simulated": {"rms": values["sim"]}, "reference": {"rms": values["ref"]}},
+        }
+
+    def verdict(**changes: float) -> str:
+        return eval_physics.row("clip", block(**changes)).strip("|").split("|")[-1].strip()
+
+    assert verdict() == "yes"
+    assert verdict(median=2.1) == verdict(p95=5.1) == "no: error"
+    assert verdict(pen=5.1) == "no: penetration"
+    assert verdict(sim=200.0) == "no: jerk"
+    assert verdict(force=1.01) == "no: force"
+    assert verdict(median=3.0, force=1.5) == "no: error, force"
