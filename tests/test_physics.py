@@ -33,6 +33,10 @@ RANDOM_TARGETS_DEFAULT = 200  # the seeded share of the 10,000 in the default ru
 RANDOM_TARGETS_SLOW = 10_000
 SLOW_CHUNKS = 4  # the slow sweep as four tests, so that `pytest -n` spreads it over the cores
 FRAMES_PER_TARGET = 8  # 0.32 s at 25 fps: time for the arm to get there (8 rad/s: 2.6 rad)
+#: Deepest a hand may go into the body on its way to a random pose (a hand hitting the body at up to
+#: 8 rad/s, pushed out by the contact within a few 2 ms steps): measured 7.1 mm on the default 200,
+#: 8.7-12.2 mm on the four slow chunks [m].
+ON_THE_WAY_BOUND_M = 0.015
 HAND_GEOMS = ("palm", "fingers", "thumb")
 BODY_GEOMS = ("chest", "abdomen", "pelvis", "neck", "head", "lower_face")
 
@@ -258,13 +262,16 @@ def _check_random_targets(avatar, n: int, seed: int | list[int]) -> None:
     assert worst["end"] >= -PENETRATION_TOLERANCE_M, (
         f"a hand ended {-worst['end'] * 1e3:.1f} mm inside the body"
     )
+    assert worst["any_frame"] <= ON_THE_WAY_BOUND_M, (
+        f"a hand went {worst['any_frame'] * 1e3:.1f} mm in on its way"
+    )
 
 
 def test_random_targets_leave_no_hand_inside_the_body(avatar):
-    """A seeded share of the 10,000 below. Measured on those 10,000 (half of them through the body):
-    every hand ended at most 2.5 mm inside the body; on their way, hands that hit the body at 5-7
-    m/s went up to 5.2 mm in within a 2 ms step before the contact pushed them out (at a 4 ms
-    timestep one of 2,000 ended 7.8 mm inside)."""
+    """A seeded share of the 10,000 below. Measured on those 10,000 (half of them through the body;
+    2026-12-22, the four seeded chunks): every hand ended at most 4.1 mm inside the body (the 200
+    here: 1.0 mm outside); on their way, hands that hit the body went up to 12.2 mm in (7.1 mm here)
+    before the contact pushed them out (at a 4 ms timestep one of 2,000 ended 7.8 mm inside)."""
     _check_random_targets(avatar, RANDOM_TARGETS_DEFAULT, seed=7)
 
 
