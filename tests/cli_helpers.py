@@ -38,6 +38,15 @@ def run_process(*args: str, timeout_s: float = 300) -> subprocess.CompletedProce
     )
 
 
+def cli_error(*args: str, pattern: str = "") -> str:
+    """``retarget ARGS`` in this process must exit 1 with one error line (matching ``pattern``);
+    returns that line."""
+    result = run_cli(*args)
+    assert result.returncode == 1, (result.returncode, result.stderr)
+    assert_one_line_error(result, pattern)
+    return result.stderr.strip()
+
+
 def assert_one_line_error(result: subprocess.CompletedProcess, pattern: str) -> None:
     """A non-zero exit, no traceback, and one ``retarget ...: error: ...`` line matching ``pattern``."""
     assert result.returncode != 0

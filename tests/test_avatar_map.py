@@ -103,7 +103,9 @@ def test_outputs_are_bit_identical_with_and_without_the_explicit_map(shared_data
 
 
 def test_maps_round_trip_through_toml():
-    for path in sorted((avatar_model_dir() / "maps").glob("*.toml")):
+    paths = sorted((avatar_model_dir() / "maps").glob("*.toml"))
+    assert {p.name for p in paths} >= {"avatar.toml", "humanoid.toml", "humanoid_CMU_V2020.toml"}
+    for path in paths:
         amap = load_map(path)
         assert AvatarMap.from_dict(tomllib.loads(amap.to_toml()), where="round trip") == amap, path.name
 
@@ -149,4 +151,5 @@ def test_bones_are_unity_humanbodybones_in_parent_order():
     assert set(shipped_map().bones) <= set(BONES)
     with pytest.raises(ConfigError, match="unknown side 'middle'"):
         shipped_map().arm("middle")
-    assert dataclasses.replace(shipped_map(), name="x").name == "x"
+    with pytest.raises(dataclasses.FrozenInstanceError):  # a map is a value: shared, never edited
+        shipped_map().name = "x"  # type: ignore[misc]

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from blender_helpers import blender_import, needs_blender
 from bvh_oracle import read_bvh
+from cli_helpers import cli_error
 from scipy.spatial.transform import Rotation
 
 from retarget import cli
@@ -164,10 +165,11 @@ def _arm_body_distance(ik: HandIK, data: mujoco.MjData, pairs: list[tuple[int, i
 
 
 def _upper_arm_distance(ik: HandIK, data: mujoco.MjData) -> float:
-    """Smallest distance [m] between an upper arm and the body geoms IK keeps it out of (inf: none)."""
+    """Smallest distance [m] between an upper arm and the body geoms IK keeps it out of."""
     model, fromto = ik.arms.model, np.zeros(6)
     pairs = [(model.geom(a).id, model.geom(b).id) for s in SIDES for a, b in ik.arms.upper_arm_pairs[s]]
-    return min((mujoco.mj_geomDistance(model, data, a, b, 0.5, fromto) for a, b in pairs), default=np.inf)
+    assert pairs, "both dm_control humanoids' upper arms are kept out of the body"
+    return min(mujoco.mj_geomDistance(model, data, a, b, 0.5, fromto) for a, b in pairs)
 
 
 def _fk_targets(ik: HandIK, rng: np.random.Generator, n: int) -> list[dict[str, np.ndarray]]:
@@ -330,6 +332,7 @@ def test_blender_imports_the_bvh_of_a_mapped_model(avatars, name, tmp_path):
     }
     assert {b["name"]: b["parent"] for b in dump["bones"]} == parents
     expected = _joint_points(avatar, skeleton, poses[[0, 5]])
+    assert len(dump["frames"]) == 2
     for f, frame in enumerate(dump["frames"]):
         heads = np.array([frame["heads"][j.name] for j in skeleton.joints])
         np.testing.assert_allclose(heads, expected[f], atol=BLENDER_TOL_M)
@@ -524,13 +527,6 @@ def _video_frames(path: Path, indices: list[int]) -> list[np.ndarray]:
 # -- bad input -------------------------------------------------------------------------------------
 
 
-def _cli_error(capsys, argv) -> str:
-    assert cli.main(argv) == 1
-    err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "Traceback" not in err, err
-    return err
-
-
 def _map_text(dm_control_avatars, edit) -> str:
     path = avatar_model_dir() / "maps" / "humanoid_CMU_V2020.toml"
     return edit(path.read_text())
@@ -576,7 +572,7 @@ def _map_text(dm_control_avatars, edit) -> str:
         ),
     ],
 )
-def test_a_map_that_does_not_fit_the_model_is_one_line(dm_control_avatars, tmp_path, capsys, edit, message):
+def test_a_map_that_does_not_fit_the_model_is_one_line(dm_control_avatars, tmp_path, edit, message):
     bad = tmp_path / "bad.toml"
     bad.write_text(_map_text(dm_control_avatars, edit))
     model = dm_control_avatars / "humanoid_CMU_V2020.xml"
@@ -591,26 +587,26 @@ def test_a_map_that_does_not_fit_the_model_is_one_line(dm_control_avatars, tmp_p
         "--out",
         str(tmp_path / "x.mp4"),
     ]
-    err = _cli_error(capsys, argv)
-    assert err.startswith("retarget: error: ") and __import__("re").search(message, err), err
+    err = cli_error(*argv, pattern=message)
+    assert err.startswith("retarget: error: "), err
 
 
-def test_a_model_that_does_not_compile_is_one_line(tmp_path, capsys):
+def test_a_model_that_does_not_compile_is_one_line(tmp_path):
     broken = tmp_path / "broken.xml"
     broken.write_text("<mujoco><worldbody><body name='a'><geom type='sphere'/></worldbody></mujoco>")
-    err = _cli_error(capsys, ["gesture", "greeting", "--avatar", str(broken), "--avatar-map",
-                              str(avatar_model_dir() / "maps" / "humanoid.toml")])  # fmt: skip
+    humanoid_map = str(avatar_model_dir() / "maps" / "humanoid.toml")
+    err = cli_error("gesture", "greeting", "--avatar", str(broken), "--avatar-map", humanoid_map)
     assert "cannot read the avatar model" in err and "broken.xml" in err
-    err = _cli_error(capsys, ["gesture", "greeting", "--avatar", str(tmp_path / "absent.xml")])
+    err = cli_error("gesture", "greeting", "--avatar", str(tmp_path / "absent.xml"))
     assert "avatar model not found" in err
-    err = _cli_error(capsys, ["gesture", "greeting", "--avatar-map", str(tmp_path / "m.toml")])
+    err = cli_error("gesture", "greeting", "--avatar-map", str(tmp_path / "m.toml"))
     assert "--avatar-map MAP.toml needs --avatar MODEL.xml" in err
 
 
-def test_a_model_without_a_shipped_map_points_at_avatar_check(tmp_path, capsys, dm_control_avatars):
+def test_a_model_without_a_shipped_map_points_at_avatar_check(tmp_path, dm_control_avatars):
     copy = tmp_path / "my_humanoid.xml"
     copy.write_text((dm_control_avatars / "humanoid_CMU_V2020.xml").read_text())
-    err = _cli_error(capsys, ["gesture", "greeting", "--avatar", str(copy)])
+    err = cli_error("gesture", "greeting", "--avatar", str(copy))
     assert "no avatar map for my_humanoid.xml" in err and "retarget avatar check" in err
 
 

@@ -22,8 +22,8 @@ import numpy.typing as npt
 import pytest
 from blender_helpers import blender_import, needs_blender
 from bvh_oracle import BvhMotion, read_bvh
+from cli_helpers import cli_error
 
-from retarget import cli
 from retarget.avatar import Avatar, load_avatar, load_avatar_model
 from retarget.behaviours.gestures import load_gesture
 from retarget.export.bvh_target import read_target_skeleton
@@ -234,13 +234,6 @@ def test_blender_imports_the_motion_on_each_shared_skeleton(shared_data, shipped
 # -- bad input ---------------------------------------------------------------------------------------
 
 
-def _cli_error(capsys, argv) -> str:
-    assert cli.main(argv) == 1
-    err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "Traceback" not in err, err
-    return err
-
-
 @pytest.mark.parametrize(
     ("text", "message"),
     [
@@ -256,23 +249,17 @@ def _cli_error(capsys, argv) -> str:
         ("not a bvh file\n", r"bad\.bvh.*expected 'HIERARCHY'"),
     ],
 )
-def test_a_bad_bvh_skeleton_is_one_line(tmp_path, capsys, text, message):
-    import re
-
+def test_a_bad_bvh_skeleton_is_one_line(tmp_path, text, message):
     bad = tmp_path / "bad.bvh"
     bad.write_text(text)
-    err = _cli_error(
-        capsys,
-        ["run", str(tmp_path / "absent.mp4"), "--bvh-skeleton", str(bad), "--out", str(tmp_path / "o")],
-    )
-    assert err.startswith("retarget: error: ") and re.search(message, err), err
-    err = _cli_error(
-        capsys, ["run", str(tmp_path / "absent.mp4"), "--bvh-skeleton", str(tmp_path / "none.bvh")]
-    )
+    absent = str(tmp_path / "absent.mp4")
+    err = cli_error("run", absent, "--bvh-skeleton", str(bad), "--out", str(tmp_path / "o"), pattern=message)
+    assert err.startswith("retarget: error: "), err
+    err = cli_error("run", absent, "--bvh-skeleton", str(tmp_path / "none.bvh"))
     assert "none.bvh" in err and "cannot read" in err
 
 
-def test_a_skeleton_whose_positions_overflow_is_one_line(shared_data, tmp_path, capsys):
+def test_a_skeleton_whose_positions_overflow_is_one_line(shared_data, tmp_path):
     """Finite OFFSETs that add up past the float range (1e308 on every joint)."""
     import re
 
@@ -280,5 +267,5 @@ def test_a_skeleton_whose_positions_overflow_is_one_line(shared_data, tmp_path, 
     lines = [re.sub(r"OFFSET\s.*", "OFFSET 1e308 1e308 1e308", line) for line in lines]
     bad = tmp_path / "huge.bvh"
     bad.write_text("\n".join(lines) + "\n")
-    err = _cli_error(capsys, ["run", str(tmp_path / "absent.mp4"), "--bvh-skeleton", str(bad)])
+    err = cli_error("run", str(tmp_path / "absent.mp4"), "--bvh-skeleton", str(bad))
     assert "huge.bvh: its joint positions overflow" in err, err
