@@ -8,7 +8,7 @@ shoulder and scaled by the ratio of the arm lengths, where the avatar's are; Ble
 One scale cannot put both the elbow and the wrist of an arm with other proportions (upper arm over
 forearm) on the avatar's: the elbow then stays ``|L1_skeleton / s - L1_avatar|`` off in every pose
 (its distance from the shoulder is fixed), and the retargeting splits that between the two joints
-(a least-squares fit). The tolerance is 2 cm beyond that floor, which is 0.9-3.6 cm here for the
+(a least-squares fit). The tolerance is 2 cm beyond that floor, which is 0.5-3.6 cm here for the
 shipped avatar (Mixamo's forearm is the longest, relative to its upper arm).
 """
 
