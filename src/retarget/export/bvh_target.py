@@ -41,18 +41,20 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import numpy.typing as npt
+from scipy.spatial.transform import Rotation
 
 from retarget.atomic import write_text_atomic
 from retarget.avatar import Avatar
 from retarget.exceptions import BvhError
-from retarget.export.bvh import euler_angles_deg
+from retarget.export.bvh import MJCF_TO_BVH, euler_angles_deg
 from retarget.export.bvh_names import read_name_map, recognise
-from retarget.export.bvh_reader import BvhFile, node_transform, read_bvh_file
+from retarget.export.bvh_reader import BvhFile, read_bvh_file
 
 logger = logging.getLogger(__name__)
 
-#: The avatar's world axes as body-frame axes (left, up, forward) in columns: x, z, -y.
-AVATAR_BODY_FRAME = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+#: The avatar's world axes as body-frame axes (left, up, forward) in columns: x, z, -y (the BVH
+#: export's axis change, transposed).
+AVATAR_BODY_FRAME = MJCF_TO_BVH.T
 #: Per bone, the bones whose joint its direction points at (the first present in both skeletons).
 NEXT_BONES = {
     "Hips": ("Spine", "Chest", "UpperChest", "Neck", "Head"),
@@ -105,12 +107,8 @@ def swing(a: npt.ArrayLike, b: npt.ArrayLike) -> npt.NDArray[np.float64]:
         np.where((cos < 0)[..., None], fallback, 0.0),
         axis / np.maximum(sin, 1e-300)[..., None],
     )
-    angle = np.arctan2(sin, cos)
-    k = np.zeros((*axis.shape[:-1], 3, 3))
-    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -axis[..., 2], axis[..., 1], -axis[..., 0]
-    k = k - np.swapaxes(k, -1, -2)
-    s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+    rotvec = axis * np.arctan2(sin, cos)[..., None]
+    return Rotation.from_rotvec(rotvec.reshape(-1, 3)).as_matrix().reshape(*rotvec.shape[:-1], 3, 3)
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,11 +134,6 @@ class TargetSkeleton:
     reference_positions: npt.NDArray[np.float64] = field(repr=False)
     reference_rotations: npt.NDArray[np.float64] = field(repr=False)
     body_frame: npt.NDArray[np.float64] = field(repr=False)
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        """Joint names in file order."""
-        return self.file.names
 
     def arm_length(self, side: str) -> float:
         """Upper arm plus forearm [file unit] of ``"left"``/``"right"`` in the reference pose."""
@@ -203,7 +196,7 @@ class TargetSkeleton:
         source = _SourceMotion(avatar, poses)
         nodes = self.file.nodes
         n = len(poses)
-        ref_rot, ref_pos = self.reference_rotations, self.reference_positions
+        ref_rot = self.reference_rotations
         C = self.body_frame
         node_bone = {index: bone for bone, index in self.bones.items()}
         common = {bone for bone in self.bones if bone in source.bones}
@@ -212,14 +205,7 @@ class TargetSkeleton:
             side: self._arm_targets(side, source) for side in ("Left", "Right") if self._has_arm(side, source)
         }
         G = np.zeros((n, len(nodes), 3, 3))
-        P = np.zeros((n, len(nodes), 3))
-        row = self.file.frames[0]
         for i, node in enumerate(nodes):
-            translation, _ = node_transform(node, row)
-            if node.parent is None:
-                P[:, i] = ref_pos[i]
-            else:
-                P[:, i] = P[:, node.parent] + G[:, node.parent] @ translation
             bone = node_bone.get(i)
             if len(node.rotation_order) < 3:  # a joint that cannot turn follows its parent
                 G[:, i] = np.eye(3) if node.parent is None else G[:, node.parent]
@@ -233,7 +219,7 @@ class TargetSkeleton:
                 G[:, i] = G[:, node.parent] @ (ref_rot[node.parent].T @ ref_rot[i])
             side = bone[:-8] if bone and bone.endswith(("UpperArm", "LowerArm")) else None
             if side is not None and bone is not None and side in arms:
-                G[:, i] = self._swing_arm(side, bone, i, G[:, i], P[:, i], arms[side])
+                G[:, i] = self._swing_arm(side, bone, i, G[:, i], arms[side])
         return G
 
     def _has_arm(self, side: str, source: _SourceMotion) -> bool:
@@ -297,7 +283,6 @@ class TargetSkeleton:
         bone: str,
         index: int,
         rotation: npt.NDArray[np.float64],
-        position: npt.NDArray[np.float64],
         wanted: dict[str, npt.NDArray[np.float64]],
     ) -> npt.NDArray[np.float64]:
         """``rotation`` swung so that the bone points where :meth:`_arm_targets` wants it."""
