@@ -8,7 +8,7 @@ import pytest
 
 from retarget.avatar import load_avatar
 from retarget.fba import NUM_BAPS, NUM_FAPS, FbaAnimation, read_bap, read_fap, write_bap, write_fap
-from retarget.fba.conversion import animation_to_poses, fba_map, poses_to_animations
+from retarget.fba.conversion import FbaMap, animation_to_poses, fba_map, poses_to_animations
 from retarget.fba.tables import bap_by_name, fap_by_name
 
 MOVE_M = 0.02  # a joint move of ~45 deg shifts the segment end by much more than this [m]
@@ -174,3 +174,29 @@ def test_values_beyond_the_limits_are_clipped_and_reported(avatar):
     poses, report = animation_to_poses(avatar, bap=anim)
     assert poses[0, avatar.joint("r_elbow_flexion").qpos_index] == 0.0
     assert report.clipped == {"r_elbow_flexion": 1}
+
+
+def test_a_joint_whose_bap_is_scaled_and_offset_round_trips():
+    """``bap_scale``/``bap_offset`` (a map's joint turning the other way, or zero at another angle):
+    BAP = scale * (angle - offset) out, and back."""
+    import dataclasses
+
+    shipped = load_avatar()
+    name = "r_shoulder_flexion"
+    joints = tuple(
+        dataclasses.replace(j, bap_scale=-1.0, bap_offset=0.2) if j.name == name else j
+        for j in shipped.joints
+    )
+    avatar = dataclasses.replace(shipped, joints=joints)
+    joint = avatar.joint(name)
+    fmap = FbaMap(avatar)
+    q = avatar.rest_qpos.copy()
+    q[joint.qpos_index] = 0.5
+    baps = fmap.pose_to_baps(q)
+    assert baps[joint.bap - 1] == round(-1.0 * (0.5 - 0.2) / 1e-5)
+    plain = FbaMap(shipped).pose_to_baps(q)
+    others = np.arange(len(baps)) != joint.bap - 1
+    np.testing.assert_array_equal(baps[others], plain[others])  # the other joints as before
+    back = avatar.rest_qpos.copy()
+    fmap.apply_baps(baps, fmap.bap_mask, back)
+    assert back[joint.qpos_index] == pytest.approx(0.5, abs=1e-5)

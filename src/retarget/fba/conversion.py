@@ -90,14 +90,16 @@ class FbaMap:
         self.fap_mask = np.zeros(NUM_FAPS, dtype=bool)
         self.fap_mask[[fj.joint.fap - 1 for fj in self.fap_joints]] = True  # type: ignore[operator]
         self.fap_mask[[fap - 1 for fap in _HEAD_FAPS]] = True
-        # Per joint: where its value comes from on import (ids as plain ints).
-        self._bap_sources = [(j.qpos_index, (int(j.bap), *j.bap_sum)) for j in self.bap_joints if j.bap]
-        # joints whose angle is not the BAP itself: qpos index -> (scale, offset [rad])
-        self._bap_affine = {
-            j.qpos_index: (j.bap_scale, j.bap_offset)
+        # Per joint (ids as plain ints): its BAP, qpos index, the BAPs its value comes from on
+        # import, and BAP = scale * (angle - offset) (1 and 0 for most joints).
+        self._bap_export = [
+            (int(j.bap) - 1, j.qpos_index, j.bap_scale, j.bap_offset) for j in self.bap_joints if j.bap
+        ]
+        self._bap_sources = [
+            (j.qpos_index, (int(j.bap), *j.bap_sum), j.bap_scale, j.bap_offset)
             for j in self.bap_joints
-            if j.bap_scale != 1.0 or j.bap_offset != 0.0
-        }
+            if j.bap
+        ]
         self._fap_sources = [
             (fj.joint.qpos_index, (int(fj.joint.fap or 0), *fj.joint.fap_fallback), fj.scale)
             for fj in self.fap_joints
@@ -141,13 +143,8 @@ class FbaMap:
         """(296,) BAP values [1e-5 rad] of a pose; :attr:`bap_mask` says which are set."""
         q = np.asarray(qpos, dtype=np.float64)
         values = np.zeros(NUM_BAPS, dtype=np.int64)
-        affine = self._bap_affine
-        for j in self.bap_joints:
-            if j.qpos_index in affine:
-                scale, offset = affine[j.qpos_index]
-                values[j.bap - 1] = round(scale * (q[j.qpos_index] - offset) / AU_RAD)  # type: ignore[operator]
-            else:
-                values[j.bap - 1] = round(q[j.qpos_index] / AU_RAD)  # type: ignore[operator]
+        for bap, index, scale, offset in self._bap_export:
+            values[bap] = round(scale * (q[index] - offset) / AU_RAD)
         return values
 
     def pose_to_faps(self, qpos: npt.ArrayLike) -> npt.NDArray[np.int64]:
@@ -169,14 +166,10 @@ class FbaMap:
         """
         v = np.asarray(values, dtype=np.float64)
         m = np.asarray(mask, dtype=bool)
-        affine = self._bap_affine
-        for qpos_index, ids in self._bap_sources:
+        for qpos_index, ids, scale, offset in self._bap_sources:
             present = [i for i in ids if m[i - 1]]
             if present:
-                qpos[qpos_index] = sum(v[i - 1] for i in present) * AU_RAD
-                if qpos_index in affine:
-                    scale, offset = affine[qpos_index]
-                    qpos[qpos_index] = offset + qpos[qpos_index] / scale
+                qpos[qpos_index] = offset + sum(v[i - 1] for i in present) * AU_RAD / scale
 
     def apply_faps(
         self,
