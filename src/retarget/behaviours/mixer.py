@@ -20,14 +20,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from retarget.avatar import Avatar
+from retarget.avatar import PARTS, Avatar
 from retarget.behaviours.expressions import expression_faps
 from retarget.behaviours.gestures import Gesture
 from retarget.behaviours.idle import IdleBehaviour, IdleSettings
 from retarget.fba.conversion import fba_map
 from retarget.fba.tables import NUM_FAPS, fap_by_name
-
-PARTS = ("right_arm", "left_arm", "head", "torso")
 
 
 def _smoothstep(x: float) -> float:
@@ -58,15 +56,8 @@ class BehaviourMixer:
     def __post_init__(self) -> None:
         self._idle = IdleBehaviour(self.idle)
         self._rest = self.avatar.keyframe("ready")
-        self._parts = {p: np.zeros(self.avatar.model.nq, dtype=bool) for p in PARTS}
-        face = np.zeros(self.avatar.model.nq, dtype=bool)
-        for joint in self.avatar.joints:
-            part = joint.part  # from the avatar's map; None: the face rig (and legs)
-            if part is None:
-                face[joint.qpos_index] = True
-            else:
-                self._parts[part][joint.qpos_index] = True
-        self._face = face
+        self._parts = {p: self.avatar.part_mask(p) for p in PARTS}
+        self._face = ~np.any(list(self._parts.values()), axis=0)  # no part: the face rig (and legs)
         self._live_w = dict.fromkeys(PARTS, 0.0)
         self._gestures: list[_Triggered] = []
         self._expression_target = np.zeros(NUM_FAPS)
