@@ -24,6 +24,7 @@ import numpy.typing as npt
 from retarget.atomic import write_text_atomic
 from retarget.avatar.avatar_map import AXES, SIDES, ArmMap, AvatarMap, HeadMap
 from retarget.avatar.kinematics import ancestors, subtree_bodies
+from retarget.avatar.loading import HEAD_AXES, HEAD_AXIS_COS, _one_line, load_avatar_model, world_rotation
 from retarget.exceptions import AvatarError, RetargetError
 
 #: Words of each part, matched against the words of body names.
@@ -142,8 +143,7 @@ def propose_map(model_path: str | Path) -> Proposal:
     try:
         model = mujoco.MjModel.from_xml_path(str(path))
     except (ValueError, OSError) as err:
-        message = "; ".join(line.strip() for line in str(err).splitlines() if line.strip())
-        raise AvatarError(f"cannot compile the avatar model {path}: {message}") from err
+        raise AvatarError(f"cannot compile the avatar model {path}: {_one_line(err)}") from err
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     proposal = Proposal(path, None)
@@ -171,7 +171,8 @@ def propose_map(model_path: str | Path) -> Proposal:
                 f"the {side} arm (bodies named like {side} upper arm/humerus/shoulder and hand/wrist)"
             )
             continue
-        chain = [b for b in reversed(ancestors(model, hand)) if b in subtree_bodies(model, upper)]
+        below_upper = set(subtree_bodies(model, upper))
+        chain = [b for b in reversed(ancestors(model, hand)) if b in below_upper]
         joints = [
             model.joint(j).name
             for b in chain
@@ -227,15 +228,12 @@ def propose_map(model_path: str | Path) -> Proposal:
             "the up and forward axes (the head is not above the root, or the shoulders not level)"
         )
         return proposal
-    to_world = _world_rotation(up, forward)
+    to_world = world_rotation(up, forward)
     neck_top = first(None, "neck") or head
-    head_bodies = [b for b in ancestors(model, head) if b in subtree_bodies(model, neck_top)]
+    below_neck_top = set(subtree_bodies(model, neck_top))
+    head_bodies = [b for b in ancestors(model, head) if b in below_neck_top]
     roles: dict[str, list[str]] = {"turn": [], "nick": [], "roll": []}
-    axes_world = {
-        "turn": np.array([0.0, 0.0, 1.0]),
-        "nick": np.array([1.0, 0.0, 0.0]),
-        "roll": np.array([0.0, -1.0, 0.0]),
-    }
+    axes_world = {role: axis for role, (axis, _) in HEAD_AXES.items()}
     sums: dict[str, list[str]] = {"turn": [], "nick": [], "roll": []}
     for b in sorted(head_bodies):
         for j in range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b]):
@@ -243,7 +241,7 @@ def propose_map(model_path: str | Path) -> Proposal:
                 continue
             axis = to_world @ data.xaxis[j]
             role = max(axes_world, key=lambda r: abs(float(axis @ axes_world[r])))
-            if float(axis @ axes_world[role]) > 0.7:  # positive turns left, nods down, leans right
+            if float(axis @ axes_world[role]) > HEAD_AXIS_COS:  # positive turns left, nods down, leans right
                 sums[role].append(model.joint(j).name)
                 if b == head:
                     roles[role].append(model.joint(j).name)
@@ -280,15 +278,7 @@ def propose_map(model_path: str | Path) -> Proposal:
     amap = AvatarMap(name=path.stem, arms=arms, head=head_map, bones=bones, up=up, forward=forward)
     proposal.map = amap
     try:
-        from retarget.avatar.loading import load_avatar_model
-
         load_avatar_model(path, amap)
     except RetargetError as err:
         proposal.problem = str(err)
     return proposal
-
-
-def _world_rotation(up: str, forward: str) -> npt.NDArray[np.float64]:
-    from retarget.avatar.loading import world_rotation
-
-    return world_rotation(up, forward)
