@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -189,34 +190,10 @@ class BvhSkeleton:
 
     def hierarchy_lines(self) -> list[str]:
         """The HIERARCHY section, one string per line."""
-        decimals = _DECIMALS[self.unit]
-        children: dict[int | None, list[int]] = {}
-        for index, joint in enumerate(self.joints):
-            children.setdefault(joint.parent, []).append(index)
-        lines = ["HIERARCHY"]
-
-        def emit(index: int, depth: int) -> None:
-            joint, pad = self.joints[index], "\t" * depth
-            channels = self.channel_names(index)
-            lines.append(f"{pad}{'ROOT' if joint.parent is None else 'JOINT'} {joint.name}")
-            lines.append(f"{pad}{{")
-            lines.append(f"{pad}\tOFFSET {_numbers(joint.offset, decimals)}")
-            lines.append(f"{pad}\tCHANNELS {len(channels)} {' '.join(channels)}")
-            for child in children.get(index, []):
-                emit(child, depth + 1)
-            if joint.end_site is not None:
-                lines.extend(
-                    [
-                        f"{pad}\tEnd Site",
-                        f"{pad}\t{{",
-                        f"{pad}\t\tOFFSET {_numbers(joint.end_site, decimals)}",
-                        f"{pad}\t}}",
-                    ]
-                )
-            lines.append(f"{pad}}}")
-
-        emit(0, 0)
-        return lines
+        joints = [
+            (j.name, j.parent, j.offset, self.channel_names(i), j.end_site) for i, j in enumerate(self.joints)
+        ]
+        return hierarchy_lines(joints, _DECIMALS[self.unit])
 
     def _check_poses(self, poses: npt.ArrayLike) -> npt.NDArray[np.float64]:
         q = np.asarray(poses, dtype=np.float64)
@@ -338,23 +315,81 @@ def write_bvh(
         BvhError: bad poses, frame rate, unit or rotation order.
         OSError: the folder is not writable.
     """
-    if not (math.isfinite(fps) and fps > 0.0):
-        raise BvhError(f"fps must be a finite frame rate > 0 [Hz], got {fps}")
+    check_fps(fps)
     skeleton = bvh_skeleton(avatar, unit=unit, rotation_order=rotation_order)
     frames = skeleton.frames(poses)
-    position_decimals = _DECIMALS[unit]
-    # Round before formatting, then + 0.0, so that no value prints as "-0.000000".
-    frames[:, :3] = np.round(frames[:, :3], position_decimals) + 0.0
-    frames[:, 3:] = np.round(frames[:, 3:], _ANGLE_DECIMALS) + 0.0
-    row_format = " ".join(
-        [f"{{:.{position_decimals}f}}"] * 3 + [f"{{:.{_ANGLE_DECIMALS}f}}"] * (frames.shape[1] - 3)
-    )
-    lines = skeleton.hierarchy_lines()
-    lines += ["MOTION", f"Frames: {frames.shape[0]}", f"Frame Time: {1.0 / fps:.10g}"]
-    lines += [row_format.format(*row) for row in frames.tolist()]
-    path = write_text_atomic(Path(path), "\n".join(lines) + "\n")
+    decimals = [_DECIMALS[unit]] * 3 + [_ANGLE_DECIMALS] * (frames.shape[1] - 3)
+    path = write_bvh_file(path, skeleton.hierarchy_lines(), frames, decimals, fps)
     logger.info("wrote %s: %d joints, %d frames at %g fps", path, len(skeleton.joints), frames.shape[0], fps)
     return path
+
+
+def check_fps(fps: float) -> None:
+    """Raise :class:`BvhError` unless ``fps`` is a finite frame rate > 0."""
+    if not (math.isfinite(fps) and fps > 0.0):
+        raise BvhError(f"fps must be a finite frame rate > 0 [Hz], got {fps}")
+
+
+def hierarchy_lines(
+    joints: Sequence[tuple[str, int | None, npt.ArrayLike, Sequence[str], npt.ArrayLike | None]],
+    decimals: int,
+) -> list[str]:
+    """A BVH HIERARCHY section, one string per line.
+
+    Args:
+        joints: per joint, in file order (the root first): its name, parent index (``None`` for
+            the root), offset, channel names and End Site offset (``None`` when it has none).
+        decimals: digits of the offsets.
+    """
+    children: dict[int | None, list[int]] = {}
+    for index, joint in enumerate(joints):
+        children.setdefault(joint[1], []).append(index)
+    lines = ["HIERARCHY"]
+
+    def emit(index: int, depth: int) -> None:
+        name, parent, offset, channels, end_site = joints[index]
+        pad = "\t" * depth
+        lines.append(f"{pad}{'ROOT' if parent is None else 'JOINT'} {name}")
+        lines.append(f"{pad}{{")
+        lines.append(f"{pad}\tOFFSET {_numbers(np.asarray(offset), decimals)}")
+        lines.append(f"{pad}\tCHANNELS {len(channels)} {' '.join(channels)}")
+        for child in children.get(index, []):
+            emit(child, depth + 1)
+        if end_site is not None:
+            lines.extend(
+                [
+                    f"{pad}\tEnd Site",
+                    f"{pad}\t{{",
+                    f"{pad}\t\tOFFSET {_numbers(np.asarray(end_site), decimals)}",
+                    f"{pad}\t}}",
+                ]
+            )
+        lines.append(f"{pad}}}")
+
+    emit(0, 0)
+    return lines
+
+
+def write_bvh_file(
+    path: str | Path,
+    hierarchy: list[str],
+    frames: npt.NDArray[np.float64],
+    decimals: Sequence[int],
+    fps: float,
+) -> Path:
+    """Write a BVH file atomically: ``hierarchy`` and the MOTION section of ``frames``.
+
+    Each column is rounded to its ``decimals`` before formatting, then + 0.0, so that no value
+    prints as "-0.000000".
+    """
+    columns = np.asarray(decimals)
+    rounded = np.empty_like(frames)
+    for d in np.unique(columns):
+        rounded[:, columns == d] = np.round(frames[:, columns == d], int(d)) + 0.0
+    row_format = " ".join(f"{{:.{d}f}}" for d in decimals)
+    lines = [*hierarchy, "MOTION", f"Frames: {frames.shape[0]}", f"Frame Time: {1.0 / fps:.10g}"]
+    lines += [row_format.format(*row) for row in rounded.tolist()]
+    return write_text_atomic(Path(path), "\n".join(lines) + "\n")
 
 
 def euler_angles_deg(rotations: npt.ArrayLike, order: str = "XYZ") -> npt.NDArray[np.float64]:

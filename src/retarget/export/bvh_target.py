@@ -34,7 +34,6 @@ file's first frame (Bandai Namco's repeat their OFFSETs).
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,10 +42,9 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
-from retarget.atomic import write_text_atomic
 from retarget.avatar import Avatar
 from retarget.exceptions import BvhError
-from retarget.export.bvh import MJCF_TO_BVH, euler_angles_deg
+from retarget.export.bvh import MJCF_TO_BVH, check_fps, euler_angles_deg, hierarchy_lines, write_bvh_file
 from retarget.export.bvh_names import read_name_map, recognise
 from retarget.export.bvh_reader import BvhFile, read_bvh_file
 
@@ -300,50 +298,16 @@ class TargetSkeleton:
         Raises:
             BvhError: bad poses or frame rate.
         """
-        if not (math.isfinite(fps) and fps > 0.0):
-            raise BvhError(f"fps must be a finite frame rate > 0 [Hz], got {fps}")
-        frames = np.round(self.frames(avatar, poses), _DECIMALS) + 0.0
-        lines = self.hierarchy_lines()
-        lines += ["MOTION", f"Frames: {frames.shape[0]}", f"Frame Time: {1.0 / fps:.10g}"]
-        row_format = " ".join([f"{{:.{_DECIMALS}f}}"] * frames.shape[1])
-        lines += [row_format.format(*row) for row in frames.tolist()]
-        path = write_text_atomic(Path(path), "\n".join(lines) + "\n")
+        check_fps(fps)
+        frames = self.frames(avatar, poses)
+        path = write_bvh_file(path, self.hierarchy_lines(), frames, [_DECIMALS] * frames.shape[1], fps)
         logger.info("wrote %s on %s", path, self.describe())
         return path
 
     def hierarchy_lines(self) -> list[str]:
         """The HIERARCHY section: the file's joints, offsets, channels and End Sites."""
-        nodes = self.file.nodes
-        children: dict[int | None, list[int]] = {}
-        for index, node in enumerate(nodes):
-            children.setdefault(node.parent, []).append(index)
-        lines = ["HIERARCHY"]
-        stack: list[tuple[int, int, bool]] = [(0, 0, False)]  # (node, depth, closing)
-        while stack:
-            index, depth, closing = stack.pop()
-            node, pad = nodes[index], "\t" * depth
-            if closing:
-                if node.end_site is not None:
-                    lines += [
-                        f"{pad}\tEnd Site",
-                        f"{pad}\t{{",
-                        f"{pad}\t\tOFFSET {_numbers(node.end_site)}",
-                        f"{pad}\t}}",
-                    ]
-                lines.append(f"{pad}}}")
-                continue
-            lines.append(f"{pad}{'ROOT' if node.parent is None else 'JOINT'} {node.name}")
-            lines.append(f"{pad}{{")
-            lines.append(f"{pad}\tOFFSET {_numbers(node.offset)}")
-            lines.append(f"{pad}\tCHANNELS {len(node.channels)} {' '.join(node.channels)}")
-            stack.append((index, depth, True))
-            for child in reversed(children.get(index, [])):
-                stack.append((child, depth + 1, False))
-        return lines
-
-
-def _numbers(values: npt.NDArray[np.float64]) -> str:
-    return " ".join(f"{v:.{_DECIMALS}f}" for v in np.round(values, _DECIMALS) + 0.0)
+        joints = [(n.name, n.parent, n.offset, n.channels, n.end_site) for n in self.file.nodes]
+        return hierarchy_lines(joints, _DECIMALS)
 
 
 class _SourceMotion:
