@@ -38,7 +38,6 @@ else A follows the jaw opening (FAP 3).
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass
 
 import mujoco
@@ -49,6 +48,7 @@ from pythonosc import osc_bundle, osc_bundle_builder, osc_message, osc_message_b
 from retarget.avatar import BONES, Avatar
 from retarget.avatar.loading import SHIPPED_BONES
 from retarget.exceptions import RetargetError
+from retarget.export.bvh_target import swing
 from retarget.net.frame import FbaFrame
 
 logger = logging.getLogger(__name__)
@@ -73,7 +73,7 @@ BLEND_SHAPES = ("Blink_L", "Blink_R", "A", "I", "U", "E", "O")
 #: MPEG-4 viseme number -> VRM vowel blend shape.
 VISEME_VOWELS = {10: "A", 12: "I", 14: "U", 11: "E", 13: "O"}
 
-_S = np.sqrt(0.5)
+
 #: The arm bones that get a T-pose offset, with their direction in a T-pose (Unity frame: X = right).
 _TPOSE_DIRECTIONS = {
     **dict.fromkeys(("LeftUpperArm", "LeftLowerArm", "LeftHand"), np.array([-1.0, 0.0, 0.0])),
@@ -134,9 +134,7 @@ class VmcPoser:
         self.tpose = tpose
         model = avatar.model
         self._data = mujoco.MjData(model)
-        rest = mujoco.MjData(model)
-        rest.qpos[:] = model.qpos0
-        mujoco.mj_kinematics(model, rest)
+        rest = avatar.new_data(model.qpos0)  # the model's zero pose: a T-pose model's T-pose
         bones = avatar.map.bones
         if "Hips" not in bones:
             raise VmcError(
@@ -144,10 +142,8 @@ class VmcPoser:
                 "VMC needs one"
             )
         bone_of = {avatar.body_id(body): bone for bone, body in bones.items()}
-        # (bone, body, parent body, parent bone, position [m], rest correction (w, x, y, z) or None)
-        self._bones: list[
-            tuple[str, int, int, str | None, npt.NDArray[np.float64], npt.NDArray[np.float64] | None]
-        ] = []
+        # (bone, body, parent body, parent bone, position [m])
+        self._bones: list[tuple[str, int, int, str | None, npt.NDArray[np.float64]]] = []
         for bone in BONES:
             if bone not in bones:
                 continue
@@ -162,19 +158,22 @@ class VmcPoser:
                 position = position_mujoco_to_unity(model.body_pos[body_id])
             else:  # bodies between: the rest offset from the parent bone
                 position = position_mujoco_to_unity(rest.xpos[body_id] - rest.xpos[parent_id])
-            correction = None
-            if not (
-                np.array_equal(rest.xquat[body_id], _IDENTITY_WXYZ)
-                and np.array_equal(rest.xquat[parent_id], _IDENTITY_WXYZ)
-            ):
-                correction = rest.xquat[body_id].copy()
-            self._bones.append((bone, body_id, parent_id, bone_of.get(parent_id), position, correction))
-        self._rest_quat = rest.xquat.copy()
-        self._offsets = {
+            self._bones.append((bone, body_id, parent_id, bone_of.get(parent_id), position))
+        # X_0^-1 of every body at rest (the identity for the shipped avatar's, aligned with the world)
+        self._rest_inv = np.array([_inverse(q) for q in rest.xquat])
+        offsets = {
             bone: _tpose_offset(bone, self._rest_direction(bone, rest))
             for bone in _TPOSE_DIRECTIONS
             if bone in bones
         }
+        # per bone, its parent's T-pose offset inverted and its own (identity without tpose)
+        self._offsets = [
+            (
+                _inverse(offsets.get(parent or "", _IDENTITY_WXYZ)) if tpose else _IDENTITY_WXYZ,
+                offsets.get(bone, _IDENTITY_WXYZ) if tpose else _IDENTITY_WXYZ,
+            )
+            for bone, _, _, parent, _ in self._bones
+        ]
         faps = {j.fap: j for j in avatar.joints if j.fap is not None}
         self._eyelids = {name: faps.get(fap) for name, fap in (("Blink_L", 19), ("Blink_R", 20))}
         self._jaw = faps.get(3)
@@ -187,16 +186,9 @@ class VmcPoser:
         if following is not None and following in avatar.map.bones:
             end = rest.xpos[avatar.body_id(avatar.map.bones[following])]
         else:
-            side = "left" if bone.startswith("Left") else "right"
-            end = rest.site_xpos[avatar.model.site(avatar.hand_site(side)).id]
+            end = avatar.hand_position(rest, "left" if bone.startswith("Left") else "right")
         direction = position_mujoco_to_unity(end - start)
         return direction / max(float(np.linalg.norm(direction)), 1e-12)
-
-    def _offset(self, bone: str | None) -> npt.NDArray[np.float64]:
-        """The bone's T-pose offset (w, x, y, z) in Unity's frame."""
-        if not self.tpose or bone is None:
-            return _IDENTITY_WXYZ
-        return self._offsets.get(bone, _IDENTITY_WXYZ)
 
     def bones(self, qpos: npt.ArrayLike) -> list[BonePose]:
         """The mapped bones' local positions and rotations at pose ``qpos`` (nq,) [rad, m]."""
@@ -204,28 +196,19 @@ class VmcPoser:
         data.qpos[:] = np.asarray(qpos, dtype=np.float64)
         mujoco.mj_kinematics(model, data)
         out = []
-        relative = np.empty(4)
-        parent_inv = np.empty(4)
-        offset_inv = np.empty(4)
-        local = np.empty(4)
-        body_delta = np.empty(4)
-        parent_delta = np.empty(4)
-        rest_inv = np.empty(4)
-        for bone, body_id, parent_id, parent_bone, position, correction in self._bones:
-            if correction is None:  # body frames aligned with the world at rest: no correction
-                mujoco.mju_negQuat(parent_inv, data.xquat[parent_id])
-                mujoco.mju_mulQuat(relative, parent_inv, data.xquat[body_id])
-            else:  # G_b = X_b X_b0^-1, local = G_parent^-1 G_b
-                mujoco.mju_negQuat(rest_inv, self._rest_quat[body_id])
-                mujoco.mju_mulQuat(body_delta, data.xquat[body_id], rest_inv)
-                mujoco.mju_negQuat(rest_inv, self._rest_quat[parent_id])
-                mujoco.mju_mulQuat(parent_delta, data.xquat[parent_id], rest_inv)
-                mujoco.mju_negQuat(parent_inv, parent_delta)
-                mujoco.mju_mulQuat(relative, parent_inv, body_delta)
+        relative, parent_inv, local = np.empty(4), np.empty(4), np.empty(4)
+        body_delta, parent_delta = np.empty(4), np.empty(4)
+        for (bone, body_id, parent_id, _, position), (offset_inv, offset) in zip(
+            self._bones, self._offsets, strict=True
+        ):
+            # G_b = X_b X_b0^-1, local = G_parent^-1 G_b (X_b0 is the identity for aligned bodies)
+            mujoco.mju_mulQuat(body_delta, data.xquat[body_id], self._rest_inv[body_id])
+            mujoco.mju_mulQuat(parent_delta, data.xquat[parent_id], self._rest_inv[parent_id])
+            mujoco.mju_negQuat(parent_inv, parent_delta)
+            mujoco.mju_mulQuat(relative, parent_inv, body_delta)
             # O_parent^-1 R_local O_bone, in Unity's frame
-            mujoco.mju_negQuat(offset_inv, self._offset(parent_bone))
             mujoco.mju_mulQuat(local, offset_inv, _to_unity_wxyz(relative))
-            mujoco.mju_mulQuat(local, local, self._offset(bone))
+            mujoco.mju_mulQuat(local, local, offset)
             rotation = _xyzw(local)
             rotation /= np.linalg.norm(rotation)
             out.append(BonePose(bone, position.copy(), rotation))
@@ -267,30 +250,20 @@ class VmcPoser:
         return builder.build()
 
 
-def _snap(value: float) -> float:
-    """A quaternion component within 1e-12 of 0, +-sqrt(1/2) or +-1 set to that value exactly."""
-    for exact in (0.0, _S, 1.0):
-        if abs(abs(value) - exact) < 1e-12:
-            return math.copysign(exact, value) if exact else 0.0
-    return value
+def _inverse(quat_wxyz: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    out = np.empty(4)
+    mujoco.mju_negQuat(out, np.asarray(quat_wxyz, dtype=np.float64))
+    return out
 
 
 def _tpose_offset(bone: str, rest_direction: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """The rotation (w, x, y, z) taking a bone's T-pose direction to its direction at rest.
 
-    The shipped avatar's arms hang straight down: +-90 deg about Unity's Z, exactly.
+    The shipped avatar's arms hang straight down: +-90 deg about Unity's Z.
     """
-    start = _TPOSE_DIRECTIONS[bone]
-    axis = np.cross(start, rest_direction)
-    sin, cos = float(np.linalg.norm(axis)), float(start @ rest_direction)
-    if sin < 1e-12:
-        if cos > 0:
-            return _IDENTITY_WXYZ.copy()
-        axis, sin = np.array([0.0, 0.0, 1.0]), 0.0  # opposite: half a turn about Z
-    angle = math.atan2(sin, cos)
-    axis = axis / max(float(np.linalg.norm(axis)), 1e-12)
-    quat = np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
-    return np.array([_snap(float(v)) for v in quat])
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, swing(_TPOSE_DIRECTIONS[bone], rest_direction).ravel())
+    return quat
 
 
 def _message(address: str, args: list[object]) -> osc_message.OscMessage:
