@@ -103,6 +103,15 @@ class Pipeline:
         self._ready = self.avatar.keyframe("ready")
         # the joints the map gives the head turn and nick (a FAP-only head: its carrier joints)
         self._neck = {role: self.avatar.head_joints(role) for role in ("turn", "nick")}
+        # the head turn's and nick's range [deg]: n joints share an angle evenly, so n times the
+        # tightest of their ranges
+        self._neck_range_deg = {
+            role: (
+                float(len(joints) * max(np.degrees(j.range[0]) for j in joints)),
+                float(len(joints) * min(np.degrees(j.range[1]) for j in joints)),
+            )
+            for role, joints in self._neck.items()
+        }
         self._last_t: float | None = None
         self.timer = StageTimer()
 
@@ -140,9 +149,7 @@ class Pipeline:
         for role, value in (("turn", turn), ("nick", nick)):
             joints = self._neck[role]
             for joint in joints:  # split evenly over the joints that take it
-                qpos[joint.qpos_index] = (
-                    math.radians(value) / len(joints) if len(joints) > 1 else math.radians(value)
-                )
+                qpos[joint.qpos_index] = math.radians(value) / len(joints)
         for side in SIDES:
             if targets[side] is not None:
                 status[side] = _status_name(result, side, status[side])
@@ -180,21 +187,8 @@ class Pipeline:
         if not np.all(np.isfinite(raw)) or obs.head.state not in _USABLE_STATES:
             raw = np.zeros(2)  # no head: back to centre, smoothly (the filter keeps it continuous)
         turn, nick = self._head_filter(raw, t)
-        turn_lo, turn_hi = self._range_deg("turn")
-        nick_lo, nick_hi = self._range_deg("nick")
+        (turn_lo, turn_hi), (nick_lo, nick_hi) = self._neck_range_deg["turn"], self._neck_range_deg["nick"]
         return float(np.clip(turn, turn_lo, turn_hi)), float(np.clip(nick, nick_lo, nick_hi))
-
-    def _range_deg(self, role: str) -> tuple[float, float]:
-        """The head turn's or nick's range [deg]: its joints' ranges added (each takes a share)."""
-        joints = self._neck[role]
-        if len(joints) == 1:
-            lo, hi = np.degrees(joints[0].range)
-            return float(lo), float(hi)
-        n = len(joints)
-        return (
-            float(n * max(np.degrees(j.range[0]) for j in joints)),
-            float(n * min(np.degrees(j.range[1]) for j in joints)),
-        )
 
 
 def _status_name(result: IKResult, side: str, gate_status: str) -> str:
