@@ -350,17 +350,25 @@ class _ArmsByHands:
         self._shoulders = {side: avatar.shoulder_position(rest, side) for side in self.sides}
         self._index = {side: [j.qpos_index for j in avatar.arm_joints(side)] for side in self.sides}
         self._data = mujoco.MjData(self.shipped.model)
+        # the shipped avatar's hand sites and shoulder bodies, looked up once (pose() runs per frame)
+        shipped = self.shipped
+        self._shipped_ids = {
+            side: (
+                shipped.model.site(shipped.hand_site(side)).id,
+                shipped.body_id(shipped.map.arm(side).shoulder),
+            )
+            for side in self.sides
+        }
 
     def pose(self, qpos: npt.NDArray[np.float64], **frame: Any) -> None:
         """Set the arms of ``qpos`` (the avatar's pose of this frame) in place from the FBA ``frame``."""
-        shipped, data = self.shipped, self._data
+        data = self._data
         data.qpos[:] = self._shipped_poser.pose(**frame)
-        mujoco.mj_kinematics(shipped.model, data)
+        mujoco.mj_kinematics(self.shipped.model, data)
         ratio = self.avatar.size_ratio
         targets = {
-            side: self._shoulders[side]
-            + ratio * (shipped.hand_position(data, side) - shipped.shoulder_position(data, side))
-            for side in self.sides
+            side: self._shoulders[side] + ratio * (data.site_xpos[site] - data.xpos[shoulder])
+            for side, (site, shoulder) in self._shipped_ids.items()
         }
         result = self._ik.solve(targets, max_iterations=self.iterations)
         for side in self.sides:
