@@ -56,8 +56,6 @@ def mapped_physics_spec(avatar: Avatar, design: dict) -> mujoco.MjSpec:
             geom.friction = [float(contact["friction"]), 0.005, 0.0001]
             geom.condim = 3
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    if spec.material("desk") is None:  # for the optional desk of the scene
-        spec.add_material(name="desk", rgba=list(design["looks"]["desk"]))
     names = actuated_joints(avatar)
     wanted = set(names)
     for joint in spec.joints:

@@ -108,6 +108,8 @@ def load_physics_model(avatar: Avatar, scene: SceneConfig | None = None) -> mujo
 def _add_desk(spec: mujoco.MjSpec, scene: SceneConfig, design: dict) -> None:
     width, depth, thickness = DESK_SIZE_M
     contact = design["dynamics"]["contact"]
+    if spec.material("desk") is None:  # a model without the shipped avatar's desk material
+        spec.add_material(name="desk", rgba=list(design["looks"]["desk"]))
     spec.worldbody.add_geom(
         name="desk",
         type=mujoco.mjtGeom.mjGEOM_BOX,
