@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -392,42 +393,25 @@ def joint_dynamics_of(model_xml: str, design: dict[str, Any]) -> dict[str, Joint
     model = mujoco.MjModel.from_xml_string(model_xml)
     model.dof_armature[:] = 0.0
     model.dof_damping[:] = 0.0
-    data = mujoco.MjData(model)
     bap_joints = [j["name"] for j in design["joint"] if "bap" in j]
     ids = [model.joint(name).id for name in bap_joints]
-    dofs = model.jnt_dofadr[ids]
-    qadr = model.jnt_qposadr[ids]
-    parts = [_part(name) for name in bap_joints]
-    same_part = np.zeros((len(ids), model.nv))  # row k: 1 on the dofs of joint k's part
-    for k, part in enumerate(parts):
-        same_part[k, dofs[[i for i, other in enumerate(parts) if other == part]]] = 1.0
-    full = np.zeros((model.nv, model.nv))
-    mujoco.mj_forward(model, data)
-    mujoco.mj_fullM(model, data, full)
-    inertia_rest = np.diag(full)[dofs].copy()
-    rng = np.random.default_rng(0)
-    lo, hi = model.jnt_range[ids, 0], model.jnt_range[ids, 1]
-    gravity = np.zeros(len(ids))
-    coupled = np.zeros(len(ids))
-    limit = np.zeros(len(ids))
-    alpha = float(rules["peak_acceleration_rad_s2"])
-    for _ in range(RULE_POSES):
-        data.qpos[:] = 0.0
-        data.qpos[qadr] = rng.uniform(lo, hi)
-        mujoco.mj_forward(model, data)  # qvel = 0: qfrc_bias is gravity alone
-        mujoco.mj_fullM(model, data, full)
-        g = np.abs(data.qfrc_bias[dofs])
-        rows = (np.abs(full[dofs]) * same_part).sum(axis=1)
-        gravity = np.maximum(gravity, g)
-        coupled = np.maximum(coupled, rows)
-        limit = np.maximum(limit, g + alpha * rows)
-    # The two sides are mirror images: each takes the larger of its own and its mirror's sampled maxima.
     index = {name: k for k, name in enumerate(bap_joints)}
-    for k, name in enumerate(bap_joints):
-        mirror = {"r_": "l_", "l_": "r_"}.get(name[:2], "") + name[2:]
-        if mirror in index:
-            for values in (gravity, coupled, limit):
-                values[k] = values[index[mirror]] = max(values[k], values[index[mirror]])
+    mirrors = [
+        (k, index[mirror])
+        for k, name in enumerate(bap_joints)
+        if (mirror := {"r_": "l_", "l_": "r_"}.get(name[:2], "") + name[2:]) in index
+    ]
+    inertia_rest, gravity, coupled, limit = sampled_joint_demand(
+        model,
+        model.jnt_dofadr[ids],
+        model.jnt_qposadr[ids],
+        [_part(name) for name in bap_joints],
+        (model.jnt_range[ids, 0], model.jnt_range[ids, 1]),
+        base_qpos=np.zeros(model.nq),
+        peak_acceleration=float(rules["peak_acceleration_rad_s2"]),
+        poses=RULE_POSES,
+        mirrors=mirrors,
+    )
     return {
         name: JointDynamics(
             inertia=float(inertia_rest[k]),
@@ -439,6 +423,62 @@ def joint_dynamics_of(model_xml: str, design: dict[str, Any]) -> dict[str, Joint
         )
         for k, name in enumerate(bap_joints)
     }
+
+
+def sampled_joint_demand(
+    model: Any,
+    dofs: Any,
+    qadr: Any,
+    parts: list[str],
+    ranges: tuple[Any, Any],
+    *,
+    base_qpos: Any,
+    peak_acceleration: float,
+    poses: int,
+    sample_base: bool = False,
+    mirrors: Sequence[tuple[int, int]] = (),
+) -> tuple[Any, Any, Any, Any]:
+    """The sampling behind the force-limit rule (:func:`joint_dynamics_of`), for any model.
+
+    Over ``poses`` random poses (seed 0; the joints at ``qadr`` uniform in ``ranges``, every other
+    joint at ``base_qpos``; with ``sample_base``, ``base_qpos`` itself first) the largest
+    ``|g_j(q)|``, ``sum_i |M_ji(q)|`` (``i`` over joint ``j``'s part) and ``|g_j| + a * sum_i
+    |M_ji|``; a joint and its mirror (``mirrors``: index pairs) take the larger of the two. The
+    model should have no armature (``M`` counts it); damping does not enter.
+
+    Returns:
+        (effective inertia at ``base_qpos``, gravity, coupled inertia, force limit), each (n,).
+    """
+    import mujoco
+    import numpy as np
+
+    data = mujoco.MjData(model)
+    same_part = np.zeros((len(dofs), model.nv))  # row k: 1 on the dofs of joint k's part
+    for k, part in enumerate(parts):
+        same_part[k, dofs[[i for i, other in enumerate(parts) if other == part]]] = 1.0
+    full = np.zeros((model.nv, model.nv))
+    data.qpos[:] = base_qpos
+    mujoco.mj_forward(model, data)
+    mujoco.mj_fullM(model, data, full)
+    inertia = np.diag(full)[dofs].copy()
+    rng = np.random.default_rng(0)
+    gravity, coupled, limit = np.zeros(len(dofs)), np.zeros(len(dofs)), np.zeros(len(dofs))
+    for k in range(poses + sample_base):
+        data.qpos[:] = base_qpos
+        if k or not sample_base:
+            data.qpos[qadr] = rng.uniform(*ranges)
+        mujoco.mj_forward(model, data)  # qvel = 0: qfrc_bias is gravity alone
+        mujoco.mj_fullM(model, data, full)
+        g = np.abs(data.qfrc_bias[dofs])
+        rows = (np.abs(full[dofs]) * same_part).sum(axis=1)
+        gravity = np.maximum(gravity, g)
+        coupled = np.maximum(coupled, rows)
+        limit = np.maximum(limit, g + peak_acceleration * rows)
+    # The two sides are mirror images: each takes the larger of its own and its mirror's sampled maxima.
+    for a, b in mirrors:
+        for values in (gravity, coupled, limit):
+            values[a] = values[b] = max(values[a], values[b])
+    return inertia, gravity, coupled, limit
 
 
 def _actuators(xml: _Xml, joints: list[dict[str, Any]], dynamics: dict[str, JointDynamics]) -> None:

@@ -24,6 +24,7 @@ import numpy as np
 
 from retarget.avatar import SIDES, Avatar
 from retarget.avatar.avatar_map import HEAD_CARRIER_JOINTS
+from retarget.avatar_builder import sampled_joint_demand
 
 #: Random poses over which a mapped model's force limits take their maxima (seeded).
 FORCE_RULE_POSES = 512
@@ -98,43 +99,30 @@ def force_limits(
     part (an arm, the head, the torso; the other joints, legs, together), computed with the model's
     own inertias and without its armature and damping. Mirror joints take the larger of the two.
     """
-    work = model
-    armature, damping = work.dof_armature.copy(), work.dof_damping.copy()
-    work.dof_armature[:] = 0.0
-    work.dof_damping[:] = 0.0
-    data = mujoco.MjData(work)
+    armature = model.dof_armature.copy()
+    model.dof_armature[:] = 0.0  # M would count it
     specs = [avatar.joint(n) for n in names]
-    dofs = np.array([s.dof_index for s in specs], dtype=np.intp)
     qadr = np.array([s.qpos_index for s in specs], dtype=np.intp)
-    parts = [s.part or "other" for s in specs]
-    same_part = np.zeros((len(specs), work.nv))
-    for k, part in enumerate(parts):
-        same_part[k, dofs[[i for i, other in enumerate(parts) if other == part]]] = 1.0
-    lo, hi = avatar.lower_upper()
-    lo = np.where(np.isfinite(lo[qadr]), lo[qadr], -np.pi)
-    hi = np.where(np.isfinite(hi[qadr]), hi[qadr], np.pi)
-    full = np.zeros((work.nv, work.nv))
-    rest = avatar.rest_qpos
-    data.qpos[:] = rest
-    mujoco.mj_forward(work, data)
-    mujoco.mj_fullM(work, data, full)
-    inertia = np.diag(full)[dofs].copy()
-    rng = np.random.default_rng(0)
-    limit = np.zeros(len(specs))
-    for k in range(FORCE_RULE_POSES + 1):
-        data.qpos[:] = rest
-        if k:
-            data.qpos[qadr] = rng.uniform(lo, hi)
-        mujoco.mj_forward(work, data)
-        mujoco.mj_fullM(work, data, full)
-        rows = (np.abs(full[dofs]) * same_part).sum(axis=1)
-        limit = np.maximum(limit, np.abs(data.qfrc_bias[dofs]) + peak_acceleration * rows)
-    work.dof_armature[:], work.dof_damping[:] = armature, damping
     index = {n: k for k, n in enumerate(names)}
-    for (right, left), _ in avatar.mirror_signs.items():
-        if right in index and left in index:
-            both = max(limit[index[right]], limit[index[left]])
-            limit[index[right]] = limit[index[left]] = both
+    pairs = [(index[r], index[lft]) for r, lft in avatar.mirror_signs if r in index and lft in index]
+    lo, hi = avatar.lower_upper()
+    ranges = (
+        np.where(np.isfinite(lo[qadr]), lo[qadr], -np.pi),
+        np.where(np.isfinite(hi[qadr]), hi[qadr], np.pi),
+    )
+    inertia, _, _, limit = sampled_joint_demand(
+        model,
+        np.array([s.dof_index for s in specs], dtype=np.intp),
+        qadr,
+        [s.part or "other" for s in specs],
+        ranges,
+        base_qpos=avatar.rest_qpos,
+        peak_acceleration=peak_acceleration,
+        poses=FORCE_RULE_POSES,
+        sample_base=True,
+        mirrors=pairs,
+    )
+    model.dof_armature[:] = armature
     return (
         {n: float(limit[k]) for n, k in index.items()},
         {n: float(max(inertia[k], 1e-9)) for n, k in index.items()},
