@@ -157,7 +157,6 @@ _HANIM_ARM_AXES = np.array([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]
 class _SideState:
     stuck_frames: int = 0
     lingering_frames: int = 0
-    last_status: HandStatus = HandStatus.FREE
     seeds: list[npt.NDArray[np.float64]] = field(default_factory=list)
 
 
@@ -263,12 +262,9 @@ class HandIK:
         self.reach_m = self._arm_reach()
         self._closed_form = {side: self._has_hanim_shoulder(side) for side in SIDES}
         self._lengths = self._segment_lengths()
+        joint_ids = {side: [model.joint(n).id for n in self.arms.side_joints[side]] for side in SIDES}
         self._dof_limits = {
-            side: (
-                model.jnt_range[[model.joint(n).id for n in self._side_joint_names(side)], 0],
-                model.jnt_range[[model.joint(n).id for n in self._side_joint_names(side)], 1],
-            )
-            for side in SIDES
+            side: (model.jnt_range[ids, 0], model.jnt_range[ids, 1]) for side, ids in joint_ids.items()
         }
         self._sides = {side: _SideState(seeds=self._seed_list(side)) for side in SIDES}
         # the two-point IK of the swivel seeds (arms without the H-Anim shoulder)
@@ -331,19 +327,14 @@ class HandIK:
             for side in SIDES
         }
 
-    def _side_joint_names(self, side: str) -> list[str]:
-        return list(self.arms.side_joints[side])
-
     def _seed_list(self, side: str) -> list[npt.NDArray[np.float64]]:
         """The map's seed poses, then random ones.
 
         The map gives them for the right arm; the left takes them mirrored; a map without any
         gives its ready pose.
         """
-        model = self.arms.model
         names = self.arms.side_joints[side]
-        lo = model.jnt_range[[model.joint(n).id for n in names], 0]
-        hi = model.jnt_range[[model.joint(n).id for n in names], 1]
+        lo, hi = self._dof_limits[side]
         right = self.arms.side_joints["right"]
         signs = self.avatar.mirror_signs
         seeds = []
@@ -357,8 +348,7 @@ class HandIK:
                     values[names[k]] = signs[(name, names[k])] * deg
             seeds.append(np.clip(np.radians([values[n] for n in names]), lo, hi))
         if not seeds:  # a map without seed poses: its ready pose
-            ready = self.arms.from_full(self.avatar.keyframe("ready"))
-            seeds.append(np.clip(ready[self.arms.side_dofs[side]], lo, hi))
+            seeds.append(np.clip(self._posture_q[self.arms.side_dofs[side]], lo, hi))
         # A few fixed pseudo-random poses within the limits cover what the canonical ones miss
         # (seeded: the solver stays deterministic).
         rng = np.random.default_rng(1 if side == "right" else 2)
@@ -438,7 +428,7 @@ class HandIK:
         shoulder = self.shoulder_position(side)
         config = self._seed_configuration
         tasks = self._seed_tasks[side]
-        start = self.arms.from_full(self.avatar.keyframe("ready"))
+        start = self._posture_q  # the ready pose
         seeds = []
         for elbow in swivel_elbows(target - shoulder, upper_arm_m=L1, forearm_m=L2, n_swivel=_SWIVEL_SEEDS):
             tasks[0].set_target(mink.SE3.from_translation(shoulder + elbow))
@@ -468,7 +458,6 @@ class HandIK:
         for state in self._sides.values():
             state.stuck_frames = 0
             state.lingering_frames = 0
-            state.last_status = HandStatus.FREE
 
     @property
     def q(self) -> npt.NDArray[np.float64]:
