@@ -41,6 +41,7 @@ import numpy as np
 import numpy.typing as npt
 
 from retarget.avatar import Avatar, JointSpec
+from retarget.avatar.model import JOINT_KINDS
 from retarget.exceptions import AvatarError
 from retarget.fba.conversion import fba_map
 from retarget.fba.fapu import AU_RAD
@@ -60,7 +61,6 @@ _GEOM_TYPES = {
     for name, value in mujoco.mjtGeom.__members__.items()
     if name != "mjNGEOMTYPES"
 }
-_JOINT_TYPES = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 
 
 def _floats(values: npt.ArrayLike) -> list[float]:
@@ -104,7 +104,7 @@ def avatar_scene(avatar: Avatar) -> dict[str, Any]:
     lower, upper = avatar.lower_upper()  # the limits the FBA import clips to
     joints = []
     for j in range(model.njnt):
-        kind = _JOINT_TYPES.get(int(model.jnt_type[j]))
+        kind = JOINT_KINDS.get(int(model.jnt_type[j]))
         if kind is None:  # a free or ball joint: the page would need quaternion qpos
             raise AvatarError(
                 f"joint {_name(model, obj.mjOBJ_JOINT, j)!r} is a "

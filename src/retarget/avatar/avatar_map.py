@@ -359,13 +359,6 @@ class AvatarMap:
             raise ConfigError(f"unknown side {side!r}; sides: {list(SIDES)}")
         return self.arms[side]
 
-    def ids(self, joint: str) -> JointIds | None:
-        """The ids the map gives ``joint``, or ``None``."""
-        for entry in self.joints:
-            if entry.name == joint:
-                return entry
-        return None
-
     # -- TOML -------------------------------------------------------------------------------------
 
     @classmethod

@@ -17,7 +17,7 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -42,7 +42,7 @@ from retarget.avatar.kinematics import (
     hand_jacobian_rank,
     subtree_bodies,
 )
-from retarget.avatar.model import Avatar, JointSpec
+from retarget.avatar.model import JOINT_KINDS, Avatar, JointSpec
 from retarget.exceptions import AvatarError, ConfigError
 from retarget.fba.fapu import Fapu
 from retarget.resources import avatar_model_dir, load_toml
@@ -233,7 +233,6 @@ def load_avatar(height_m: float | None = None) -> Avatar:
 def _design_joints_match(model: mujoco.MjModel, design: dict) -> None:
     """The shipped avatar.xml and avatar.toml describe the same joints of the same kinds."""
     by_name = {j["name"]: j for j in design["joint"]}
-    kinds = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
     for i in range(model.njnt):
         jnt = model.joint(i)
         entry = by_name.get(jnt.name)
@@ -242,7 +241,7 @@ def _design_joints_match(model: mujoco.MjModel, design: dict) -> None:
                 f"joint {jnt.name!r} of avatar.xml is not described in avatar.toml; "
                 "regenerate avatar.xml with `python -m retarget.avatar_builder`"
             )
-        if kinds.get(int(jnt.type[0])) != entry["kind"]:
+        if JOINT_KINDS.get(int(jnt.type[0])) != entry["kind"]:
             raise AvatarError(
                 f"joint {jnt.name!r} is a {jnt.type} joint in avatar.xml but "
                 f"{entry['kind']!r} in avatar.toml; regenerate avatar.xml"
@@ -635,10 +634,6 @@ def _parts(model: mujoco.MjModel, amap: AvatarMap, fap_joints: set[str]) -> dict
 
 
 def _joint_specs(model: mujoco.MjModel, amap: AvatarMap, where: str) -> tuple[JointSpec, ...]:
-    kinds: dict[int, Literal["hinge", "slide"]] = {
-        int(mujoco.mjtJoint.mjJNT_HINGE): "hinge",
-        int(mujoco.mjtJoint.mjJNT_SLIDE): "slide",
-    }
     ids = {entry.name: entry for entry in amap.joints}
     carrier_alt = {HEAD_CARRIER_JOINTS["nick"]: 48, HEAD_CARRIER_JOINTS["turn"]: 49}
     fap_joints = {e.name for e in amap.joints if e.fap is not None}
@@ -646,7 +641,7 @@ def _joint_specs(model: mujoco.MjModel, amap: AvatarMap, where: str) -> tuple[Jo
     specs = []
     for i in range(model.njnt):
         jnt = model.joint(i)
-        kind = kinds.get(int(jnt.type[0]))
+        kind = JOINT_KINDS.get(int(jnt.type[0]))
         if kind is None:
             raise AvatarError(f"{where}: joint {jnt.name!r} is neither a hinge nor a slide joint")
         entry = ids.get(jnt.name) or JointIds(name=jnt.name, fap_alt=carrier_alt.get(jnt.name))

@@ -22,6 +22,11 @@ from retarget.fba.fapu import Fapu
 
 #: The parts of a body the behaviour layers blend separately (see :mod:`retarget.behaviours.mixer`).
 PARTS = ("right_arm", "left_arm", "head", "torso")
+#: The joint types an avatar may have, by MuJoCo's ``mjtJoint`` value (``nq == njnt``).
+JOINT_KINDS: dict[int, Literal["hinge", "slide"]] = {
+    int(mujoco.mjtJoint.mjJNT_HINGE): "hinge",
+    int(mujoco.mjtJoint.mjJNT_SLIDE): "slide",
+}
 
 
 @dataclass(frozen=True)
