@@ -17,6 +17,7 @@ import pytest
 from blender_helpers import blender_import, needs_blender
 from bvh_oracle import read_bvh
 from cli_helpers import cli_error
+from ik_helpers import upper_arm_distance
 from scipy.spatial.transform import Rotation
 
 from retarget import cli
@@ -164,14 +165,6 @@ def _arm_body_distance(ik: HandIK, data: mujoco.MjData, pairs: list[tuple[int, i
     )
 
 
-def _upper_arm_distance(ik: HandIK, data: mujoco.MjData) -> float:
-    """Smallest distance [m] between an upper arm and the body geoms IK keeps it out of."""
-    model, fromto = ik.arms.model, np.zeros(6)
-    pairs = [(model.geom(a).id, model.geom(b).id) for s in SIDES for a, b in ik.arms.upper_arm_pairs[s]]
-    assert pairs, "both dm_control humanoids' upper arms are kept out of the body"
-    return min(mujoco.mj_geomDistance(model, data, a, b, 0.5, fromto) for a, b in pairs)
-
-
 def _fk_targets(ik: HandIK, rng: np.random.Generator, n: int) -> list[dict[str, np.ndarray]]:
     """Hand positions of random in-limit arm poses 2 cm off the body (the upper arms 1 cm), within
     the reach IK pursues."""
@@ -184,7 +177,7 @@ def _fk_targets(ik: HandIK, rng: np.random.Generator, n: int) -> list[dict[str, 
     while len(out) < n:
         data.qpos[:] = rng.uniform(lo, hi)
         mujoco.mj_kinematics(model, data)
-        if _arm_body_distance(ik, data, pairs) < 0.02 or _upper_arm_distance(ik, data) < 0.01:
+        if _arm_body_distance(ik, data, pairs) < 0.02 or upper_arm_distance(ik, data) < 0.01:
             continue
         targets = {s: data.site_xpos[sites[s]].copy() for s in SIDES}
         if all(
@@ -206,7 +199,7 @@ def _check_reach_and_limits(avatar, n: int, seed: int | list[int]) -> None:
             q = ik.q
             worst_violation = max(worst_violation, float(np.max(lo - q)), float(np.max(q - hi)))
             closest = min(closest, _arm_body_distance(ik, ik.configuration.data, pairs))
-            upper = min(upper, _upper_arm_distance(ik, ik.configuration.data))
+            upper = min(upper, upper_arm_distance(ik, ik.configuration.data))
             error = max(float(np.linalg.norm(result.hands[s].position - targets[s])) for s in SIDES)
             if error < FK_TOLERANCE_M:
                 break

@@ -7,6 +7,7 @@ import dataclasses
 import mujoco
 import numpy as np
 import pytest
+from ik_helpers import upper_arm_distance
 
 from retarget.avatar import HAND_POINT_SITES, load_avatar
 from retarget.exceptions import IKError
@@ -44,14 +45,6 @@ def _arm_body_distance(ik: HandIK, data: mujoco.MjData) -> float:
     return min(mujoco.mj_geomDistance(model, data, a, b, 0.5, fromto) for a in arm for b in body)
 
 
-def _upper_arm_distance(ik: HandIK, data: mujoco.MjData) -> float:
-    """Smallest distance [m] between an upper arm and the body geoms IK keeps it out of."""
-    model, fromto = ik.arms.model, np.zeros(6)
-    pairs = [(model.geom(a).id, model.geom(b).id) for s in SIDES for a, b in ik.arms.upper_arm_pairs[s]]
-    assert pairs, "the shipped avatar's upper arms are kept out of the body"
-    return min(mujoco.mj_geomDistance(model, data, a, b, 0.5, fromto) for a, b in pairs)
-
-
 def _random_fk_targets(ik: HandIK, rng: np.random.Generator, n: int):
     """Hand positions of random in-limit arm poses that keep 2 cm off the body (the upper arms 1 cm)
     and lie inside the reach the solver pursues (it clamps the last 0.5 % of straight-arm reach)."""
@@ -62,7 +55,7 @@ def _random_fk_targets(ik: HandIK, rng: np.random.Generator, n: int):
     while len(out) < n:
         data.qpos[:] = rng.uniform(lo, hi)
         mujoco.mj_kinematics(model, data)
-        if _arm_body_distance(ik, data) < 0.02 or _upper_arm_distance(ik, data) < 0.01:
+        if _arm_body_distance(ik, data) < 0.02 or upper_arm_distance(ik, data) < 0.01:
             continue
         targets = {s: data.site_xpos[model.site(HAND_POINT_SITES[s]).id].copy() for s in SIDES}
         if all(
@@ -101,7 +94,7 @@ def _check_random_targets(ik: HandIK, n: int, seed: int | list[int]) -> None:
         q = ik.q
         worst_violation = max(worst_violation, float(np.max(lo - q)), float(np.max(q - hi)))
         worst_distance = min(worst_distance, _arm_body_distance(ik, ik.configuration.data))
-        worst_upper = min(worst_upper, _upper_arm_distance(ik, ik.configuration.data))
+        worst_upper = min(worst_upper, upper_arm_distance(ik, ik.configuration.data))
         full = result.qpos
         assert np.array_equal(full[ik.arms.full_qpos_index], q)
     assert worst_violation <= LIMIT_SLACK, f"joint limit exceeded by {worst_violation:.3e} rad"
@@ -133,7 +126,7 @@ def test_an_arm_reaching_across_the_body_stops_its_upper_arm_at_the_chest(avatar
         target = ik.shoulder_position("right") + np.array([0.0, -0.16, -0.05])
         for _ in range(40):
             result = ik.solve({"left": target})
-        results[margin] = (_upper_arm_distance(ik, ik.configuration.data), result.hands["left"].error_m)
+        results[margin] = (upper_arm_distance(ik, ik.configuration.data), result.hands["left"].error_m)
     (free_depth, _), (kept, error) = results[None], results[IKSettings().upper_arm_margin_m]
     assert free_depth < -0.01, f"the target should pull a free upper arm into the chest ({free_depth:.4f} m)"
     assert kept >= 0.0, f"the upper arm entered the chest by {-kept * 1e3:.1f} mm"
