@@ -142,7 +142,8 @@ class BehaviourMixer:
         turn, nick, roll = self._idle.head_deg(t_s)
         for axis, value in (("torsion", turn), ("tilt", nick), ("roll", roll)):
             index = self._head[axis]
-            q[index] = math.radians(value) / len(index)
+            if len(index):  # a model may have no joint about an axis (the suite humanoid: no head joints)
+                q[index] = math.radians(value) / len(index)
         gesture_pose, gesture_w = self._gesture_layer(t_s)
         q = q + gesture_w * (gesture_pose - q)
         if live_qpos is not None:
